@@ -1,0 +1,77 @@
+"""OpenDrawer-v1."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+from mani_skill.utils.registration import register_env
+
+from harness.geometry import FloatArray
+from tasks.base import ArticulatedTaskEnv, table_pose
+
+
+@register_env("OpenDrawer-v1", max_episode_steps=200)
+class OpenDrawerEnv(ArticulatedTaskEnv):
+    """**Task description:** a Panda on a table pulls one drawer of a three-drawer cabinet open.
+
+    **Randomisations** (all from the episode seed):
+
+    - the cabinet instance, from the chosen split (procedural: size, proportions, wall
+      thickness, drawer heights, handle shape/length/thickness/standoff, travel, friction,
+      damping), unless a fixed ``instance`` or user ``asset`` is given;
+    - cabinet position: front face centre at x in [0.10, 0.18] m, y in [-0.1, 0.1] m; yaw
+      facing the robot, jittered by up to 20 degrees;
+    - each drawer closed (probability 1/2) or open by up to 4 cm;
+    - the target drawer, uniformly among the three;
+    - the camera looks at the cabinet from front-left-above (0.8, 0.45, 0.5 m in the body
+      frame), eye jitter of 5 cm per axis, look-at jitter of 3 cm; robot joints jitter 0.02 rad.
+
+    **Success conditions:** the target drawer is pulled out by at least ``success_distance``
+    (default 0.15 m) beyond its initial state, while no other drawer moved more than
+    ``other_tolerance`` (default 0.02 m).
+
+    **Observations** (``obs_mode="depth+segmentation"``, the default): ``sensor_data
+    .depth_camera.depth`` float32 metres (320x240), ``.segmentation`` the part index per pixel
+    (-1 off the object), ``sensor_param`` with OpenCV intrinsics and extrinsics, and the robot
+    state. ``info`` carries the ground-truth articulation (4 parts, 3 joints; world frame), the
+    target part index and ``progress`` (target displacement, m).
+
+    **Version history:** v1, first release.
+    """
+
+    CATEGORY = "drawer"
+
+    def __init__(
+        self, *args: Any, success_distance: float = 0.15, other_tolerance: float = 0.02, **kwargs: Any
+    ) -> None:
+        self.success_amount = success_distance
+        self.other_tolerance = other_tolerance
+        super().__init__(*args, **kwargs)
+
+    def _sample_object_pose(self, rng: np.random.Generator) -> FloatArray:
+        yaw = np.pi + rng.uniform(-np.deg2rad(20), np.deg2rad(20))
+        front = np.array([rng.uniform(0.10, 0.18), rng.uniform(-0.1, 0.1)])
+        half_depth = float(self.asset.extents[self.asset.part_names[0]][0])
+        centre = front - half_depth * np.array([np.cos(yaw), np.sin(yaw)])
+        return table_pose(centre[0], centre[1], yaw, self.asset.rest_height)
+
+    def _sample_joint_states(self, rng: np.random.Generator) -> dict[str, float]:
+        return {p: (0.0 if rng.random() < 0.5 else float(rng.uniform(0.0, 0.04))) for p in self.asset.part_names[1:]}
+
+    def _sample_target(self, rng: np.random.Generator) -> str:
+        return str(self.asset.part_names[1 + int(rng.integers(len(self.asset.part_names) - 1))])
+
+    def evaluate(self) -> dict[str, torch.Tensor]:
+        delta = self.joint_states() - self._initial_state
+        target = self._joint_index[self.target_part]
+        others = np.delete(np.abs(delta), target)
+        other_motion = float(others.max()) if others.size else 0.0
+        success = delta[target] >= self.success_amount and other_motion <= self.other_tolerance
+        return {
+            "success": torch.tensor([bool(success)]),
+            "fail": torch.tensor([False]),
+            "other_motion": torch.tensor([other_motion]),
+            **self._info_arrays(),
+        }
