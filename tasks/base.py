@@ -162,7 +162,7 @@ class ArticulatedTaskEnv(BaseEnv):
 
     # ------------------------------------------------------------------ episodes
     def _sample_object_pose(self, rng: np.random.Generator) -> FloatArray:
-        """Object root pose on the table (x, y, yaw), facing the robot."""
+        """Pose of the root part frame on the table (x, y, yaw), facing the robot."""
         raise NotImplementedError
 
     def _sample_joint_states(self, rng: np.random.Generator) -> dict[str, float]:
@@ -176,8 +176,9 @@ class ArticulatedTaskEnv(BaseEnv):
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict[str, Any]) -> None:
         rng = self._seeded_rng(1)
         with torch.device(self.device):
-            root = self._sample_object_pose(rng)
-            self.object.set_root_pose(to_sapien_pose(root))
+            root = self._sample_object_pose(rng)  # the root *part* frame
+            root_link = root @ invert_pose(self.asset.part_offsets[self.asset.part_names[0]])
+            self.object.set_root_pose(to_sapien_pose(root_link))
             qpos = self._lower.copy()
             for part, state in self._sample_joint_states(rng).items():
                 qpos[self._joint_index[part]] += state
@@ -333,6 +334,6 @@ def episode_instance(seed: int, split: str) -> int:
     return int(seeded_rng(seed, 0).integers(SPLIT_SIZE[split]))
 
 
-def table_pose(x: float, y: float, yaw: float, height: float) -> FloatArray:
-    """(4, 4) pose of an object frame ``height`` above the table at (x, y) with ``yaw`` rad."""
-    return make_pose(rot_z(yaw), [x, y, height])
+def table_pose(x: float, y: float, yaw: float, half_height: float) -> FloatArray:
+    """(4, 4) pose of a box centre whose box (``half_height`` tall) stands on the table."""
+    return make_pose(rot_z(yaw), [x, y, half_height])

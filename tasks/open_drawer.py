@@ -55,7 +55,7 @@ class OpenDrawerEnv(ArticulatedTaskEnv):
         front = np.array([rng.uniform(0.10, 0.18), rng.uniform(-0.1, 0.1)])
         half_depth = float(self.asset.extents[self.asset.part_names[0]][0])
         centre = front - half_depth * np.array([np.cos(yaw), np.sin(yaw)])
-        return table_pose(centre[0], centre[1], yaw, self.asset.rest_height)
+        return table_pose(centre[0], centre[1], yaw, float(self.asset.extents[self.asset.part_names[0]][2]))
 
     def _sample_joint_states(self, rng: np.random.Generator) -> dict[str, float]:
         return {p: (0.0 if rng.random() < 0.5 else float(rng.uniform(0.0, 0.04))) for p in self.asset.part_names[1:]}

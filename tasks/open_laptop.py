@@ -46,7 +46,9 @@ class OpenLaptopEnv(ArticulatedTaskEnv):
 
     def _sample_object_pose(self, rng: np.random.Generator) -> FloatArray:
         yaw = np.pi + rng.uniform(-np.deg2rad(20), np.deg2rad(20))
-        return table_pose(rng.uniform(0.12, 0.20), rng.uniform(-0.1, 0.1), yaw, self.asset.rest_height)
+        return table_pose(
+            rng.uniform(0.12, 0.20), rng.uniform(-0.1, 0.1), yaw, float(self.asset.extents[self.asset.part_names[0]][2])
+        )
 
     def _sample_joint_states(self, rng: np.random.Generator) -> dict[str, float]:
         return {"lid": float(rng.uniform(np.deg2rad(30), np.deg2rad(70)))}

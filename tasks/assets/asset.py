@@ -23,7 +23,6 @@ class Asset(Protocol):
         extents: (3,) half-sizes of every part's amodal box.
         child_joints: Simulator joint name that moves each child part.
         handles: Grasp annotation of every child part, in the part frame.
-        rest_height: Height of the root part frame above the table, metres.
     """
 
     @property
@@ -49,9 +48,6 @@ class Asset(Protocol):
 
     @property
     def handles(self) -> dict[str, Handle]: ...
-
-    @property
-    def rest_height(self) -> float: ...
 
     def build(self, scene: Any, name: str) -> Any:
         """Add the articulation to a ManiSkill scene; returns it."""
@@ -95,10 +91,6 @@ class ProceduralAsset:
     @property
     def handles(self) -> dict[str, Handle]:
         return self.spec.handles
-
-    @property
-    def rest_height(self) -> float:
-        return self.spec.rest_height
 
     def build(self, scene: Any, name: str) -> Any:
         return build_articulation(scene, self.spec, name)

@@ -58,7 +58,7 @@ def build_articulation(scene: Any, spec: ArticulationSpec, name: str) -> Any:
                 damping=j.damping,
             )
         link_builders[link.name] = lb
-    builder.initial_pose = sapien.Pose(p=[0.0, 0.0, spec.rest_height])
+    builder.initial_pose = sapien.Pose(p=[0.0, 0.0, float(spec.links[0].extents[2])])
     articulation = builder.build(name=name, fix_root_link=True)
     # The builder's friction argument does not reach PhysX; set friction and damping here.
     for joint in articulation.active_joints:

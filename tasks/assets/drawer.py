@@ -128,7 +128,7 @@ def build_spec(params: dict[str, float | int | str], instance_id: str) -> Articu
             )
         )
     links[0] = LinkSpec("body", tuple(body_geoms), links[0].extents, BODY_COLOR, density=500.0)
-    return ArticulationSpec("drawer", instance_id, tuple(links), tuple(joints), handles, dict(params), h / 2)
+    return ArticulationSpec("drawer", instance_id, tuple(links), tuple(joints), handles, dict(params))
 
 
 def generate(rng: np.random.Generator, instance_id: str) -> ArticulationSpec:

@@ -68,7 +68,7 @@ def build_spec(params: dict[str, float | int | str], instance_id: str) -> Articu
         thickness=tl,
         clearance=0.0,
     )
-    return ArticulationSpec("laptop", instance_id, (base, lid), (joint,), {"lid": handle}, dict(params), tb / 2)
+    return ArticulationSpec("laptop", instance_id, (base, lid), (joint,), {"lid": handle}, dict(params))
 
 
 def generate(rng: np.random.Generator, instance_id: str) -> ArticulationSpec:

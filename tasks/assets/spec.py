@@ -107,7 +107,6 @@ class ArticulationSpec:
         joints: Joints, in the order of the child parts.
         handles: Grasp annotation per child part name.
         params: The generator parameters, JSON-able, for provenance.
-        rest_height: Height of the root frame above the table when standing on it, metres.
     """
 
     category: str
@@ -116,7 +115,6 @@ class ArticulationSpec:
     joints: tuple[JointSpec, ...]
     handles: dict[str, Handle]
     params: dict[str, float | int | str]
-    rest_height: float
 
     @property
     def part_names(self) -> tuple[str, ...]:
