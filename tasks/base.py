@@ -29,7 +29,9 @@ from tasks.noise import DepthNoise, make_depth_noise
 
 CAMERA = "depth_camera"
 ROBOT_BASE = np.array([-0.615, 0.0, 0.0])
-PANDA_REST = np.array([0.0, np.pi / 8, 0.0, -5 * np.pi / 8, 0.0, 3 * np.pi / 4, np.pi / 4, 0.04, 0.04])
+# A retracted start pose (TCP about 0.25 m behind the table origin, 0.35 m up), so the arm does
+# not stand between the camera and the object when the estimator looks.
+PANDA_REST = np.array([0.0, -0.6, 0.0, -2.6, 0.0, 2.0, np.pi / 4, 0.04, 0.04])
 TABLE_HALF = np.array([0.8, 0.9, 0.02])
 
 
