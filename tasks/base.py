@@ -102,6 +102,11 @@ class ArticulatedTaskEnv(BaseEnv):
         self._initial_state = np.zeros(0)
         self._render_count = 0
         kwargs.setdefault("obs_mode", "depth+segmentation")
+        kwargs.setdefault("sim_backend", "cpu")
+        if int(kwargs.get("num_envs", 1)) != 1:
+            raise TaskError(
+                "apeloop tasks run one environment per process (num_envs=1); use the harness's workers to parallelise"
+            )
         if reconfiguration_freq is None:
             # A new procedural instance may be drawn every episode; a fixed one never changes.
             reconfiguration_freq = 0 if (asset is not None or instance is not None) else 1

@@ -101,6 +101,8 @@ def test_laptop_success_and_lid_is_held_by_friction() -> None:
 def test_bad_arguments_raise_clear_errors() -> None:
     with pytest.raises(TaskError, match="unknown split"):
         gym.make("OpenDrawer-v1", split="holdout")
+    with pytest.raises(TaskError, match="num_envs=1"):
+        gym.make("OpenLaptop-v1", num_envs=4)
     with pytest.raises(NoiseError, match="choose one of"):
         make_depth_noise("terrible")
 
