@@ -22,7 +22,7 @@ camera extrinsics. Units are metres and radians.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any, Literal
 
 import numpy as np
@@ -280,8 +280,3 @@ class Observation:
     def camera_to_world(self) -> NDArray[np.float64]:
         """(4, 4) camera-to-world pose (inverse of the extrinsics)."""
         return invert_pose(self.extrinsics)
-
-
-def part_names(estimate: ArticulationEstimate) -> Sequence[str]:
-    """Part names of an estimate, parent first."""
-    return [p.name for p in estimate.parts]

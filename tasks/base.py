@@ -326,10 +326,6 @@ class ArticulatedTaskEnv(BaseEnv):
     def compute_normalized_dense_reward(self, obs: Any, action: torch.Tensor, info: dict[str, Any]) -> torch.Tensor:
         return self.compute_dense_reward(obs, action, info) / self.success_amount
 
-    def world_to_root(self) -> FloatArray:
-        """(4, 4) world-to-root-part pose (convenience for tests and diagnostics)."""
-        return invert_pose(self.ground_truth().parts[0].pose)
-
 
 def seeded_rng(seed: int, stream: int) -> np.random.Generator:
     """The generator of one use (``stream``) of an episode seed."""

@@ -44,7 +44,7 @@ def sample_params(rng: np.random.Generator) -> dict[str, float | int | str]:
     }
 
 
-def _handle_geoms(p: dict[str, float | int | str], x_front: float) -> tuple[tuple[Geom, ...], Handle, float]:
+def _handle_geoms(p: dict[str, float | int | str], x_front: float) -> tuple[tuple[Geom, ...], Handle]:
     length = float(p["handle_length"])
     r = float(p["handle_thickness"]) / 2
     standoff = float(p["handle_standoff"])
@@ -70,7 +70,7 @@ def _handle_geoms(p: dict[str, float | int | str], x_front: float) -> tuple[tupl
         thickness=2 * r,
         clearance=standoff,
     )
-    return (*posts, bar), handle, x_bar + r
+    return (*posts, bar), handle
 
 
 def build_spec(params: dict[str, float | int | str], instance_id: str) -> ArticulationSpec:
@@ -109,7 +109,7 @@ def build_spec(params: dict[str, float | int | str], instance_id: str) -> Articu
             box((0, hy - tw / 2, -0.15 * hz), (hx - tf, tw / 2, 0.85 * hz)),  # left
             box((0, -hy + tw / 2, -0.15 * hz), (hx - tf, tw / 2, 0.85 * hz)),  # right
         ]
-        hgeoms, handle, _ = _handle_geoms(params, hx)
+        hgeoms, handle = _handle_geoms(params, hx)
         name = f"drawer_{i}"
         links.append(LinkSpec(name, (*geoms, *hgeoms), np.array([hx, hy, hz]), DRAWER_COLOR, density=300.0))
         handles[name] = Handle(
