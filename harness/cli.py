@@ -31,6 +31,32 @@ def _cmd_bench_tasks(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_eval(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from harness.runner import EvalConfig, run_eval
+
+    config = EvalConfig(args.task, args.estimator, args.episodes, args.seed, args.split, args.depth_noise)
+    bar = tqdm(total=args.episodes, desc=f"{args.task} {args.estimator}", unit="ep", disable=args.quiet)
+    wins = 0
+
+    def on_episode(record: dict, done: int, total: int) -> None:
+        nonlocal wins
+        wins += bool(record["success"])
+        bar.n = done
+        bar.set_postfix(success=f"{wins}/{done}", last=record["failure"] or "ok")
+        bar.refresh()
+
+    summary = run_eval(config, Path(args.out), on_episode)
+    bar.close()
+    lo, hi = summary["success_ci95"]
+    print(
+        f"{summary['task']} {summary['estimator']}: success {summary['successes']}/{summary['episodes']}"
+        f" = {summary['success_rate']:.3f} (95% CI {lo:.3f}-{hi:.3f}); failures {summary['failures']}; wrote {args.out}"
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every ``apeloop`` subcommand."""
     parser = argparse.ArgumentParser(
@@ -42,6 +68,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=3)
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=_cmd_demo)
+    p = sub.add_parser("eval", help="closed-loop evaluation of an estimator on a task")
+    p.add_argument("--task", required=True, help="OpenDrawer-v1 or OpenLaptop-v1")
+    p.add_argument(
+        "--estimator", required=True, help="spec NAME[:key=value,...], e.g. oracle, noisy-oracle:trans_m=0.05"
+    )
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--split", default="test")
+    p.add_argument("--depth-noise", default="none")
+    p.add_argument("--out", required=True)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_eval)
     p = sub.add_parser("bench-tasks", help="reset+render time and control steps/s beside ManiSkill's PushCube-v1")
     p.add_argument("--resets", type=int, default=5)
     p.add_argument("--steps", type=int, default=200)
@@ -52,9 +90,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``apeloop`` console script."""
+    """Entry point of the ``apeloop`` console script. Bad input: one clear line, exit 2."""
+    from harness.registry import RegistryError
+
     args = build_parser().parse_args(argv)
-    return int(args.func(args))
+    try:
+        return int(args.func(args))
+    except (ValueError, RuntimeError, RegistryError, OSError) as exc:
+        print(f"apeloop {args.command}: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -32,11 +32,15 @@ class IkResult:
 class PandaIk:
     """mink IK to a TCP pose in the robot base frame, starting from a joint configuration."""
 
-    def __init__(self, posture_cost: float = 1e-3, dt: float = 0.05, damping: float = 1e-3) -> None:
+    def __init__(
+        self, posture_cost: float = 1e-3, dt: float = 0.05, damping: float = 1e-3, orientation_cost: float = 1.0
+    ) -> None:
         self.model = load_panda_model()
         self.configuration = mink.Configuration(self.model)
         self.arm = arm_qpos_indices(self.model)
-        self.tcp_task = mink.FrameTask(TCP_FRAME, "body", position_cost=1.0, orientation_cost=1.0, lm_damping=1.0)
+        self.tcp_task = mink.FrameTask(
+            TCP_FRAME, "body", position_cost=1.0, orientation_cost=orientation_cost, lm_damping=1.0
+        )
         self.posture = mink.PostureTask(self.model, cost=posture_cost)
         self.limits = [mink.ConfigurationLimit(self.model)]
         self.dt = dt

@@ -28,11 +28,14 @@ from tasks.assets.splits import SPLIT_SIZE, make_instance
 from tasks.noise import DepthNoise, make_depth_noise
 
 CAMERA = "depth_camera"
-ROBOT_BASE = np.array([-0.615, 0.0, 0.0])
-# A retracted start pose (TCP about 0.25 m behind the table origin, 0.35 m up), so the arm does
-# not stand between the camera and the object when the estimator looks.
-PANDA_REST = np.array([0.0, -0.6, 0.0, -2.6, 0.0, 2.0, np.pi / 4, 0.04, 0.04])
-TABLE_HALF = np.array([0.8, 0.9, 0.02])
+# The Panda stands on a pedestal 0.35 m below the table top, just off the table's near edge:
+# from there its hand points horizontally at handles 0.15-0.55 m above the table.
+ROBOT_BASE = np.array([-0.615, 0.0, -0.35])
+# A retracted start pose (TCP about 0.3 m above the table's near edge, pointing down), so the
+# arm does not stand between the camera and the object when the estimator looks.
+PANDA_REST = np.array([0.0, -0.609, 0.0, -1.795, 0.0, 1.186, np.pi / 4, 0.04, 0.04])
+TABLE_HALF = np.array([0.625, 0.9, 0.02])
+TABLE_CENTRE_X = 0.175  # the table spans x in [-0.45, 0.8]; the robot stands off its near edge
 
 
 class TaskError(ValueError):
@@ -146,13 +149,16 @@ class ArticulatedTaskEnv(BaseEnv):
 
     def _load_scene(self, options: dict[str, Any]) -> None:
         tb = self.scene.create_actor_builder()
-        pose = sapien.Pose(p=[0.0, 0.0, -TABLE_HALF[2]])
+        pose = sapien.Pose(p=[TABLE_CENTRE_X, 0.0, -TABLE_HALF[2]])
         tb.add_box_collision(pose=pose, half_size=TABLE_HALF.tolist())
         tb.add_box_visual(
             pose=pose,
             half_size=TABLE_HALF.tolist(),
             material=sapien.render.RenderMaterial(base_color=[0.9, 0.9, 0.88, 1]),
         )
+        pedestal = sapien.Pose(p=[ROBOT_BASE[0], 0.0, ROBOT_BASE[2] - 0.25])
+        tb.add_box_collision(pose=pedestal, half_size=[0.12, 0.12, 0.25])
+        tb.add_box_visual(pose=pedestal, half_size=[0.12, 0.12, 0.25])
         tb.initial_pose = sapien.Pose()
         self.table = tb.build_kinematic(name="table")
         self.asset = self._choose_asset()

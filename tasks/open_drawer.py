@@ -21,7 +21,7 @@ class OpenDrawerEnv(ArticulatedTaskEnv):
     - the cabinet instance, from the chosen split (procedural: size, proportions, wall
       thickness, drawer heights, handle shape/length/thickness/standoff, travel, friction,
       damping), unless a fixed ``instance`` or user ``asset`` is given;
-    - cabinet position: front face centre at x in [0.10, 0.18] m, y in [-0.1, 0.1] m; yaw
+    - cabinet position: front face centre at x in [-0.08, 0.0] m, y in [-0.1, 0.1] m; yaw
       facing the robot, jittered by up to 20 degrees;
     - each drawer closed (probability 1/2) or open by up to 4 cm;
     - the target drawer, uniformly among the three;
@@ -52,7 +52,7 @@ class OpenDrawerEnv(ArticulatedTaskEnv):
 
     def _sample_object_pose(self, rng: np.random.Generator) -> FloatArray:
         yaw = np.pi + rng.uniform(-np.deg2rad(20), np.deg2rad(20))
-        front = np.array([rng.uniform(0.10, 0.18), rng.uniform(-0.1, 0.1)])
+        front = np.array([rng.uniform(-0.08, 0.0), rng.uniform(-0.1, 0.1)])
         half_depth = float(self.asset.extents[self.asset.part_names[0]][0])
         centre = front - half_depth * np.array([np.cos(yaw), np.sin(yaw)])
         return table_pose(centre[0], centre[1], yaw, float(self.asset.extents[self.asset.part_names[0]][2]))

@@ -21,7 +21,7 @@ class OpenLaptopEnv(ArticulatedTaskEnv):
     - the laptop instance, from the chosen split (procedural: width, depth, base and lid
       thickness, lid depth, hinge inset and lift, upper limit, hinge friction and damping),
       unless a fixed ``instance`` or user ``asset`` is given;
-    - laptop position: base centre at x in [0.12, 0.20] m, y in [-0.1, 0.1] m; yaw facing the
+    - laptop position: base centre at x in [-0.22, -0.14] m, y in [-0.1, 0.1] m; yaw facing the
       robot, jittered by up to 20 degrees;
     - the initial lid angle, uniform in [30, 70] degrees;
     - the camera looks at the laptop from behind-left-above (-0.45, 0.3, 0.55 m in the base
@@ -47,7 +47,10 @@ class OpenLaptopEnv(ArticulatedTaskEnv):
     def _sample_object_pose(self, rng: np.random.Generator) -> FloatArray:
         yaw = np.pi + rng.uniform(-np.deg2rad(20), np.deg2rad(20))
         return table_pose(
-            rng.uniform(0.12, 0.20), rng.uniform(-0.1, 0.1), yaw, float(self.asset.extents[self.asset.part_names[0]][2])
+            rng.uniform(-0.22, -0.14),
+            rng.uniform(-0.1, 0.1),
+            yaw,
+            float(self.asset.extents[self.asset.part_names[0]][2]),
         )
 
     def _sample_joint_states(self, rng: np.random.Generator) -> dict[str, float]:

@@ -3,10 +3,14 @@
 Canonical frame of every part: x out of the front face, y to the left, z up; origin at the
 centre of the part's amodal box. ``drawer_0`` is the top drawer, ``drawer_2`` the bottom one.
 Each drawer slides along the body's +x on a prismatic joint (0 = closed) and carries a bar or
-round handle standing proud of its front panel, with clearance behind it for the fingers.
+round handle standing proud of its front panel, with clearance behind it for the fingers. A
+drawer's amodal box covers the whole rigid part, handle included: the handle's front is the
+box's +x face, centred on it.
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 
@@ -110,11 +114,16 @@ def build_spec(params: dict[str, float | int | str], instance_id: str) -> Articu
             box((0, -hy + tw / 2, -0.15 * hz), (hx - tf, tw / 2, 0.85 * hz)),  # right
         ]
         hgeoms, handle = _handle_geoms(params, hx)
+        # The amodal box of the rigid part includes the handle: shift the frame to its centre.
+        half_protrusion = (float(params["handle_standoff"]) + float(params["handle_thickness"])) / 2
+        shift = np.array([half_protrusion, 0.0, 0.0])
         name = f"drawer_{i}"
-        links.append(LinkSpec(name, (*geoms, *hgeoms), np.array([hx, hy, hz]), DRAWER_COLOR, density=300.0))
-        handles[name] = Handle(
-            name, handle.center, handle.axis, handle.normal, handle.length, handle.thickness, handle.clearance
+        all_geoms = tuple(
+            dataclasses.replace(g, pose=make_pose(g.pose[:3, :3], g.pose[:3, 3] - shift)) for g in (*geoms, *hgeoms)
         )
+        links.append(LinkSpec(name, all_geoms, np.array([hx + half_protrusion, hy, hz]), DRAWER_COLOR, density=300.0))
+        handles[name] = dataclasses.replace(handle, part=name, center=handle.center - shift)
+        centre = centre + shift
         joints.append(
             JointSpec(
                 parent="body",

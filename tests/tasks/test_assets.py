@@ -48,14 +48,17 @@ def test_drawer_geometry_is_graspable_and_consistent(index: int) -> None:
     for joint in spec.joints:
         link = spec.link(joint.child)
         c = joint.pose_in_parent[:3, 3]
-        # the closed drawer lies inside the carcass, its front flush with the front face
-        assert np.all(np.abs(c) + link.extents <= body.extents + 1e-9)
-        assert c[0] + link.extents[0] == pytest.approx(body.extents[0])
-        z_ranges.append((c[2] - link.extents[2], c[2] + link.extents[2]))
+        # the closed drawer lies inside the carcass but for its handle, which stands proud
         handle = spec.handles[joint.child]
+        protrusion = handle.clearance + handle.thickness
+        assert np.all(np.abs(c[1:]) + link.extents[1:] <= body.extents[1:] + 1e-9)
+        assert c[0] + link.extents[0] == pytest.approx(body.extents[0] + protrusion)
+        g_centre, g_half = bounds_half_extents(link.geoms)
+        np.testing.assert_allclose(g_centre[0] + g_half[0], link.extents[0], atol=1e-9)  # handle front = box front
+        assert handle.center[0] + handle.thickness / 2 == pytest.approx(link.extents[0])
+        z_ranges.append((c[2] - link.extents[2], c[2] + link.extents[2]))
         assert handle.clearance >= 0.035  # room for a Panda finger behind the bar
         assert handle.thickness < 0.06  # fits the gripper's 8 cm opening with margin
-        assert handle.center[0] > link.extents[0]  # stands proud of the front panel
         assert joint.limits[1] >= 0.15 + 0.04  # success distance beyond the largest start
     z_ranges.sort()
     for (_, hi), (lo, _) in itertools.pairwise(z_ranges):

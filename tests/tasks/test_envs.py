@@ -62,7 +62,7 @@ def test_points_lie_in_their_ground_truth_boxes(task_env: Any) -> None:
         if len(local) == 0:
             continue
         inside = np.all(np.abs(local) <= part.extents + 0.005, axis=1).mean()
-        assert inside > (0.8 if part.name.startswith("drawer") else 0.98), part.name  # drawer handles stick out
+        assert inside > 0.98, part.name
     ratios = visible_ratios(cap.part_labels, base.amodal_pixel_counts())
     assert np.all((ratios >= 0) & (ratios <= 1)) and ratios.max() > 0.1
 

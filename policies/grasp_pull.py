@@ -1,0 +1,218 @@
+"""The scripted grasp-and-pull policy: an estimate in, joint targets out.
+
+The policy sees the estimated articulation (world frame), the target part and the robot's joint
+state and base pose, never ground truth. It plans a whole episode up front as joint-space
+segments solved with mink IK, then the runner plays them:
+
+- **prismatic** (drawers): the handle is taken to be centred on the +x face of the part's
+  amodal box. Approach along the face normal from ``pregrasp_distance`` in 1 cm steps with the
+  gripper half open, close on the bar, pull along the estimated joint axis. The approach may
+  tilt downwards (0, 15, 30, 45 degrees, first that IK solves) and the hand may roll 180 deg.
+- **revolute** (laptop lids): the closed fingers touch the lid's inner face near its free edge
+  and push it along an arc about the estimated hinge (axis through its pivot) up to
+  ``lid_target_deg`` beyond which the task counts as done.
+
+Each failure is classified (:data:`FAILURE_CLASSES`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import numpy as np
+
+from harness.contract import ArticulationEstimate
+from harness.geometry import FloatArray, axis_angle_matrix, invert_pose, make_pose
+from policies.ik import PandaIk
+
+FAILURE_CLASSES: tuple[str, ...] = (
+    "no_ik_solution",
+    "collision",
+    "missed_grasp",
+    "grasp_slipped",
+    "timeout",
+    "estimator_failure",
+)
+GRIPPER_OPEN, GRIPPER_HALF, GRIPPER_CLOSED = 1.0, 0.4, -1.0  # normalised pd_joint_pos gripper actions
+
+
+class PolicyError(RuntimeError):
+    """The policy cannot plan for this input."""
+
+
+@dataclasses.dataclass(frozen=True)
+class PolicyConfig:
+    """Tunable constants of :class:`GraspPullPolicy` (metres, degrees, control steps)."""
+
+    pregrasp_distance: float = 0.12  # first approach waypoint in front of the handle
+    handle_depth: float = 0.008  # grasp this far behind the box's front face (half a typical bar)
+    pull_distance: float = 0.22  # how far to pull a drawer along its axis
+    pull_step: float = 0.01
+    tilts_deg: tuple[float, ...] = (0.0, 15.0, 30.0, 45.0)
+    lid_target_deg: float = 120.0  # push the lid this far (the task's default success is 110)
+    lid_overshoot_deg: float = 2.0  # lead the lid by this much so the fingers keep pressing
+    lid_contact_below_edge: float = 0.03  # contact this far below the lid's free edge
+    lid_contact_gap: float = 0.012  # fingertips start this far off the inner face
+    lid_tilt_deg: float = 20.0  # push direction tilted down from horizontal
+    lid_pre_distance: float = 0.07
+    arc_step_deg: float = 3.0
+    settle_steps: int = 25  # steps to reach the first waypoint
+    approach_steps: int = 2  # steps per approach waypoint
+    close_steps: int = 12
+    pull_steps: int = 3  # steps per pull/arc waypoint
+    ik_pos_tol: float = 2e-3
+    ik_rot_tol: float = 3e-2
+
+
+@dataclasses.dataclass(frozen=True)
+class Segment:
+    """Hold one joint target for a number of control steps.
+
+    Attributes:
+        qpos_arm: (7,) arm joint targets, rad.
+        gripper: Normalised gripper action (-1 closed, 1 open).
+        steps: Control steps to hold it.
+        phase: ``approach``, ``grasp``, ``pull`` or ``release``.
+        tcp: (3,) planned TCP position in the world frame, metres.
+    """
+
+    qpos_arm: FloatArray
+    gripper: float
+    steps: int
+    phase: str
+    tcp: FloatArray
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """A planned episode: segments, the grasp point and the strategy's parameters."""
+
+    segments: tuple[Segment, ...]
+    grasp_point: FloatArray
+    strategy: str
+    tilt_deg: float
+
+    def waypoints(self) -> FloatArray:
+        """(S, 3) planned TCP positions, world frame."""
+        return np.stack([s.tcp for s in self.segments])
+
+
+class GraspPullPolicy:
+    """Plans grasp-and-pull (drawers) and push-along-the-arc (lids) episodes from an estimate."""
+
+    def __init__(self, config: PolicyConfig | None = None) -> None:
+        self.config = config or PolicyConfig()
+        self.ik = PandaIk(posture_cost=1e-4)
+
+    def _chain(self, q: FloatArray, base_inv: FloatArray, poses: Sequence[FloatArray]) -> list[FloatArray] | None:
+        qs = []
+        for pose in poses:
+            r = self.ik.solve(
+                q, base_inv @ pose, max_iters=200, pos_tol=self.config.ik_pos_tol, rot_tol=self.config.ik_rot_tol
+            )
+            if not r.converged:
+                return None
+            q = r.qpos_arm
+            qs.append(q)
+        return qs
+
+    def plan(
+        self, estimate: ArticulationEstimate, target_part: str, qpos_arm: FloatArray, robot_base: FloatArray
+    ) -> Plan:
+        """Plan an episode.
+
+        Args:
+            estimate: Estimated articulation, world frame.
+            target_part: The child part to open.
+            qpos_arm: (7,) current arm joints, rad.
+            robot_base: (4, 4) robot base pose, world frame.
+
+        Raises:
+            PolicyError: no IK solution for any approach the strategy allows.
+        """
+        joint = estimate.joint_of(target_part)
+        if joint.type == "prismatic":
+            return self._plan_pull(estimate, target_part, qpos_arm, robot_base)
+        return self._plan_push_arc(estimate, target_part, qpos_arm, robot_base)
+
+    def _plan_pull(self, est: ArticulationEstimate, target: str, q0: FloatArray, base: FloatArray) -> Plan:
+        c = self.config
+        part, joint = est.part(target), est.joint_of(target)
+        n = part.pose[:3, 0]
+        grasp = part.pose[:3, 3] + n * (part.extents[0] - c.handle_depth)
+        up = np.array([0.0, 0.0, 1.0])
+        base_inv = invert_pose(base)
+        n_pull = round(c.pull_distance / c.pull_step)
+        for tilt in c.tilts_deg:
+            a = np.deg2rad(tilt)
+            z = -n * np.cos(a) - up * np.sin(a)
+            for flip in (1.0, -1.0):
+                y = -(up * np.cos(a) - n * np.sin(a)) * flip
+                rot = np.stack([np.cross(y, z), y, z], axis=1)
+                approach = [grasp - z * c.pregrasp_distance] + [grasp - z * 0.01 * k for k in range(8, -1, -1)]
+                pull = [grasp + joint.axis * c.pull_step * k for k in range(1, n_pull + 1)]
+                points = approach + pull
+                qs = self._chain(q0, base_inv, [make_pose(rot, p) for p in points])
+                if qs is None:
+                    continue
+                segs = [Segment(qs[0], GRIPPER_HALF, c.settle_steps, "approach", points[0])]
+                segs += [
+                    Segment(q, GRIPPER_HALF, c.approach_steps, "approach", p)
+                    for q, p in zip(qs[1:9], points[1:9], strict=True)
+                ]
+                segs.append(Segment(qs[9], GRIPPER_HALF, 5, "approach", points[9]))
+                segs.append(Segment(qs[9], GRIPPER_CLOSED, c.close_steps, "grasp", points[9]))
+                segs += [
+                    Segment(q, GRIPPER_CLOSED, c.pull_steps, "pull", p) for q, p in zip(qs[10:], pull, strict=True)
+                ]
+                return Plan(tuple(segs), grasp, "pull", tilt)
+        raise PolicyError(
+            f"no IK solution to grasp {target!r} at {np.round(grasp, 3).tolist()} for tilts {c.tilts_deg}"
+        )
+
+    def _plan_push_arc(self, est: ArticulationEstimate, target: str, q0: FloatArray, base: FloatArray) -> Plan:
+        c = self.config
+        part, joint, root = est.part(target), est.joint_of(target), est.parts[0]
+        xl, zl = part.pose[:3, 0], part.pose[:3, 2]
+        contact = (
+            part.pose[:3, 3]
+            + xl * (part.extents[0] - c.lid_contact_below_edge)
+            - zl * (part.extents[2] + c.lid_contact_gap)
+        )
+        away = -root.pose[:3, 0]
+        away = away - joint.axis * (away @ joint.axis)
+        away /= np.linalg.norm(away)
+        a = np.deg2rad(c.lid_tilt_deg)
+        z = away * np.cos(a) - np.array([0.0, 0.0, 1.0]) * np.sin(a)
+        z /= np.linalg.norm(z)
+        sweep = np.deg2rad(c.lid_target_deg) - joint.state
+        if sweep <= 0:
+            sweep = np.deg2rad(c.arc_step_deg)
+        n_arc = int(np.ceil(np.rad2deg(sweep) / c.arc_step_deg))
+        lead = np.deg2rad(c.lid_overshoot_deg)
+        arc = [
+            joint.pivot + axis_angle_matrix(joint.axis, sweep * k / n_arc + lead) @ (contact - joint.pivot)
+            for k in range(1, n_arc + 1)
+        ]
+        n_pre = round(c.lid_pre_distance / 0.01)
+        approach = [contact - z * 0.01 * k for k in range(n_pre, -1, -1)]
+        base_inv = invert_pose(base)
+        for flip in (1.0, -1.0):
+            y = np.cross(z, joint.axis) * flip
+            y /= np.linalg.norm(y)
+            rot = np.stack([np.cross(y, z), y, z], axis=1)
+            points = approach + arc
+            qs = self._chain(q0, base_inv, [make_pose(rot, p) for p in points])
+            if qs is None:
+                continue
+            segs = [Segment(qs[0], GRIPPER_CLOSED, c.settle_steps, "approach", points[0])]
+            segs += [
+                Segment(q, GRIPPER_CLOSED, c.approach_steps, "approach", p)
+                for q, p in zip(qs[1 : n_pre + 1], points[1 : n_pre + 1], strict=True)
+            ]
+            segs += [
+                Segment(q, GRIPPER_CLOSED, c.pull_steps, "pull", p) for q, p in zip(qs[n_pre + 1 :], arc, strict=True)
+            ]
+            return Plan(tuple(segs), contact, "push_arc", c.lid_tilt_deg)
+        raise PolicyError(f"no IK solution to push {target!r} at {np.round(contact, 3).tolist()} along its arc")

@@ -1,0 +1,108 @@
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from harness.contract import ArticulationEstimate, Observation
+from harness.estimator import ESTIMATORS, Estimator, make_estimator
+from harness.runner import EvalConfig, RunError, episode_seeds, make_task_env, run_episode, run_eval
+from policies.grasp_pull import GraspPullPolicy
+
+
+class Raising(Estimator):
+    def estimate(self, obs: Observation) -> ArticulationEstimate:
+        raise RuntimeError("model exploded")
+
+
+class NaNs(Estimator):
+    def estimate(self, obs: Observation) -> ArticulationEstimate:
+        d = make_estimator("dummy").estimate(obs).to_dict()
+        d["parts"][0]["pose"][0][3] = float("nan")
+        return ArticulationEstimate.from_dict(d)
+
+
+class Spy(Estimator):
+    """Not privileged: the runner must never open the ground-truth channel for it."""
+
+    received = False
+
+    def receive_ground_truth(self, ground_truth: ArticulationEstimate) -> None:
+        Spy.received = True
+
+    def estimate(self, obs: Observation) -> ArticulationEstimate:
+        return make_estimator("dummy").estimate(obs)
+
+
+ESTIMATORS.register("test-raising", Raising)
+ESTIMATORS.register("test-nans", NaNs)
+ESTIMATORS.register("test-spy", Spy)
+
+
+@pytest.fixture(scope="module")
+def drawer_env() -> Any:
+    env = make_task_env(EvalConfig("OpenDrawer-v1", "oracle"))
+    yield env
+    env.close()
+
+
+def _strip(record: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in record.items() if k != "timing"}
+
+
+def test_a_seeded_episode_reproduces_its_record(drawer_env: Any) -> None:
+    config = EvalConfig("OpenDrawer-v1", "oracle")
+    policy = GraspPullPolicy()
+    a = run_episode(drawer_env, make_estimator("oracle"), policy, 5, config)
+    run_episode(drawer_env, make_estimator("oracle"), policy, 6, config)
+    b = run_episode(drawer_env, make_estimator("oracle"), policy, 5, config)
+    assert _strip(a) == _strip(b)
+    assert a["success"] and a["failure"] is None
+    assert a["errors"]["parts"]["body"]["rotation_error_deg"] == pytest.approx(0.0, abs=1e-3)
+
+
+@pytest.mark.parametrize("spec, fragment", [("test-raising", "model exploded"), ("test-nans", "NaN")])
+def test_estimator_failures_are_recorded_not_fatal(drawer_env: Any, spec: str, fragment: str) -> None:
+    record = run_episode(drawer_env, make_estimator(spec), GraspPullPolicy(), 3, EvalConfig("OpenDrawer-v1", spec))
+    assert record["failure"] == "estimator_failure" and not record["success"]
+    assert fragment in record["error"]
+
+
+def test_non_privileged_estimators_never_see_ground_truth(drawer_env: Any) -> None:
+    Spy.received = False
+    record = run_episode(
+        drawer_env, make_estimator("test-spy"), GraspPullPolicy(), 4, EvalConfig("OpenDrawer-v1", "test-spy")
+    )
+    assert not Spy.received
+    assert not record["success"]
+
+
+def test_resume_skips_recorded_episodes_and_drops_a_torn_line(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    run_eval(EvalConfig("OpenLaptop-v1", "oracle", episodes=2, seed=1), out)
+    lines = (out / "episodes.jsonl").read_text().splitlines()
+    assert [json.loads(x)["seed"] for x in lines] == episode_seeds(1, 2)
+    with (out / "episodes.jsonl").open("a") as fh:
+        fh.write('{"seed": 12, "succ')  # a run killed mid-write
+    summary = run_eval(EvalConfig("OpenLaptop-v1", "oracle", episodes=3, seed=1), out)
+    seeds = [json.loads(x)["seed"] for x in (out / "episodes.jsonl").read_text().splitlines()]
+    assert seeds == episode_seeds(1, 3)
+    assert (
+        summary["episodes"] == 3 and summary["success_ci95"][0] <= summary["success_rate"] <= summary["success_ci95"][1]
+    )
+    assert summary["provenance"]["seeds"] == episode_seeds(1, 3)
+    for key in ("rotation_error_deg", "translation_error_m", "axis_angle_error_deg", "axis_distance_error_m"):
+        assert set(summary["metrics"][key]) >= {"mean", "median"}
+    with pytest.raises(RunError, match="another run"):
+        run_eval(EvalConfig("OpenDrawer-v1", "oracle", episodes=1, seed=1), out)
+
+
+def test_bad_run_inputs_fail_clearly(tmp_path: Path) -> None:
+    with pytest.raises(RunError, match="did you mean 'OpenDrawer-v1'"):
+        EvalConfig("OpenDrawr-v1", "oracle")
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    with pytest.raises(RunError, match="cannot write"):
+        run_eval(EvalConfig("OpenDrawer-v1", "oracle", episodes=1), blocker / "sub")
+    assert np.isfinite(len(episode_seeds(0, 5)))
