@@ -98,6 +98,13 @@ class Plan:
         return np.stack([s.tcp for s in self.segments])
 
 
+def _hold(
+    qs: Sequence[FloatArray], points: Sequence[FloatArray], gripper: float, steps: int, phase: str
+) -> list[Segment]:
+    """One segment per (joint target, planned TCP point), all with the same gripper and steps."""
+    return [Segment(q, gripper, steps, phase, p) for q, p in zip(qs, points, strict=True)]
+
+
 class GraspPullPolicy:
     """Plans grasp-and-pull (drawers) and push-along-the-arc (lids) episodes from an estimate."""
 
@@ -156,16 +163,11 @@ class GraspPullPolicy:
                 qs = self._chain(q0, base_inv, [make_pose(rot, p) for p in points])
                 if qs is None:
                     continue
-                segs = [Segment(qs[0], GRIPPER_HALF, c.settle_steps, "approach", points[0])]
-                segs += [
-                    Segment(q, GRIPPER_HALF, c.approach_steps, "approach", p)
-                    for q, p in zip(qs[1:9], points[1:9], strict=True)
-                ]
-                segs.append(Segment(qs[9], GRIPPER_HALF, 5, "approach", points[9]))
-                segs.append(Segment(qs[9], GRIPPER_CLOSED, c.close_steps, "grasp", points[9]))
-                segs += [
-                    Segment(q, GRIPPER_CLOSED, c.pull_steps, "pull", p) for q, p in zip(qs[10:], pull, strict=True)
-                ]
+                segs = _hold(qs[:1], points[:1], GRIPPER_HALF, c.settle_steps, "approach")
+                segs += _hold(qs[1:9], points[1:9], GRIPPER_HALF, c.approach_steps, "approach")
+                segs += _hold(qs[9:10], points[9:10], GRIPPER_HALF, 5, "approach")
+                segs += _hold(qs[9:10], points[9:10], GRIPPER_CLOSED, c.close_steps, "grasp")
+                segs += _hold(qs[10:], pull, GRIPPER_CLOSED, c.pull_steps, "pull")
                 return Plan(tuple(segs), grasp, "pull", tilt)
         raise PolicyError(
             f"no IK solution to grasp {target!r} at {np.round(grasp, 3).tolist()} for tilts {c.tilts_deg}"
@@ -206,13 +208,8 @@ class GraspPullPolicy:
             qs = self._chain(q0, base_inv, [make_pose(rot, p) for p in points])
             if qs is None:
                 continue
-            segs = [Segment(qs[0], GRIPPER_CLOSED, c.settle_steps, "approach", points[0])]
-            segs += [
-                Segment(q, GRIPPER_CLOSED, c.approach_steps, "approach", p)
-                for q, p in zip(qs[1 : n_pre + 1], points[1 : n_pre + 1], strict=True)
-            ]
-            segs += [
-                Segment(q, GRIPPER_CLOSED, c.pull_steps, "pull", p) for q, p in zip(qs[n_pre + 1 :], arc, strict=True)
-            ]
+            segs = _hold(qs[:1], points[:1], GRIPPER_CLOSED, c.settle_steps, "approach")
+            segs += _hold(qs[1 : n_pre + 1], points[1 : n_pre + 1], GRIPPER_CLOSED, c.approach_steps, "approach")
+            segs += _hold(qs[n_pre + 1 :], arc, GRIPPER_CLOSED, c.pull_steps, "pull")
             return Plan(tuple(segs), contact, "push_arc", c.lid_tilt_deg)
         raise PolicyError(f"no IK solution to push {target!r} at {np.round(contact, 3).tolist()} along its arc")
