@@ -34,9 +34,11 @@ def _cmd_bench_tasks(args: argparse.Namespace) -> int:
 def _cmd_eval(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from harness.estimator import make_estimator
     from harness.runner import EvalConfig, run_eval
 
     config = EvalConfig(args.task, args.estimator, args.episodes, args.seed, args.split, args.depth_noise)
+    make_estimator(args.estimator)  # fail on a bad spec before any output
     bar = tqdm(total=args.episodes, desc=f"{args.task} {args.estimator}", unit="ep", disable=args.quiet)
     wins = 0
 

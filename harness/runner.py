@@ -351,14 +351,15 @@ def _read_records(path: Path) -> list[dict[str, Any]]:
     records: list[dict[str, Any]] = []
     if not path.exists():
         return records
-    for i, line in enumerate(path.read_text().splitlines()):
+    lines = path.read_text().splitlines()
+    for i, line in enumerate(lines):
         if not line.strip():
             continue
         try:
             records.append(json.loads(line))
         except json.JSONDecodeError:
             # A run killed while writing leaves at most one torn last line: drop it (it is rerun).
-            if i != len(path.read_text().splitlines()) - 1:
+            if i != len(lines) - 1:
                 raise RunError(f"{path}: line {i + 1} is not valid JSON") from None
     return records
 
@@ -385,7 +386,7 @@ def run_eval(
             raise RunError(f"{out} holds results of another run ({old}); use a new --out or the same settings")
     cfg_path.write_text(json.dumps(cfg, indent=2))
     episodes_path = out / "episodes.jsonl"
-    records = [r for r in _read_records(episodes_path)]
+    records = _read_records(episodes_path)
     wanted = episode_seeds(config.seed, config.episodes)
     done = {r["seed"] for r in records}
     with episodes_path.open("w") as fh:  # rewrite without a torn line, then append
