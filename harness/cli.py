@@ -59,6 +59,24 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_gen_data(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from dicart.data import GenConfig, generate
+
+    config = GenConfig(args.category, args.split, args.samples, args.shard_size, noise_fraction=args.noise_fraction)
+    bar = tqdm(total=config.n_shards, desc=f"gen-data {args.category}/{args.split}", unit="shard")
+
+    def on_shard(done: int, total: int) -> None:
+        bar.n = done
+        bar.refresh()
+
+    generate(config, Path(args.out), workers=args.workers, on_shard=on_shard)
+    bar.close()
+    print(f"wrote {config.samples} samples in {config.n_shards} shards to {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every ``apeloop`` subcommand."""
     parser = argparse.ArgumentParser(
@@ -82,6 +100,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_eval)
+    p = sub.add_parser("gen-data", help="render DICArt training samples from the tasks (sharded, resumable)")
+    p.add_argument("--category", required=True, choices=["drawer", "laptop"])
+    p.add_argument("--split", default="train", choices=["train", "val", "test"])
+    p.add_argument("--samples", type=int, required=True)
+    p.add_argument("--shard-size", type=int, default=500)
+    p.add_argument("--noise-fraction", type=float, default=0.5, help="share of samples with realistic depth noise")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=_cmd_gen_data)
     p = sub.add_parser("bench-tasks", help="reset+render time and control steps/s beside ManiSkill's PushCube-v1")
     p.add_argument("--resets", type=int, default=5)
     p.add_argument("--steps", type=int, default=200)
