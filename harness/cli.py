@@ -49,7 +49,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         bar.set_postfix(success=f"{wins}/{done}", last=record["failure"] or "ok")
         bar.refresh()
 
-    summary = run_eval(config, Path(args.out), on_episode)
+    summary = run_eval(config, Path(args.out), on_episode, workers=args.workers, episode_timeout=args.episode_timeout)
     bar.close()
     lo, hi = summary["success_ci95"]
     print(
@@ -99,6 +99,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--depth-noise", default="none")
     p.add_argument("--out", required=True)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--workers", type=int, default=1, help="worker processes, each watched per episode (0: in-process)")
+    p.add_argument("--episode-timeout", type=float, default=120.0, help="watchdog limit per episode, seconds")
     p.set_defaults(func=_cmd_eval)
     p = sub.add_parser("gen-data", help="render DICArt training samples from the tasks (sharded, resumable)")
     p.add_argument("--category", required=True, choices=["drawer", "laptop"])

@@ -2,9 +2,9 @@
 
 An estimator receives an :class:`~harness.contract.Observation` and returns an
 :class:`~harness.contract.ArticulationEstimate` in the camera frame. Nothing else is handed to
-it: an estimator is *privileged* only if its class says so (``privileged = True``), and only
-then does the runner open the one ground-truth channel, :meth:`Estimator.receive_ground_truth`,
-before each estimate. Estimators are named by spec strings ``NAME[:key=value,...]``.
+it: only apeloop's own oracles (``privileged = True`` in :mod:`harness.builtin_estimators`;
+see :func:`is_privileged`) get the one ground-truth channel,
+:meth:`Estimator.receive_ground_truth`, opened by the runner before each estimate. Estimators are named by spec strings ``NAME[:key=value,...]``.
 """
 
 from __future__ import annotations
@@ -47,6 +47,14 @@ ESTIMATORS.register("oracle", "harness.builtin_estimators:OracleEstimator")
 ESTIMATORS.register("noisy-oracle", "harness.builtin_estimators:NoisyOracleEstimator")
 ESTIMATORS.register("dummy", "harness.builtin_estimators:DummyEstimator")
 ESTIMATORS.load_entry_points("apeloop.estimators")
+
+
+PRIVILEGED_MODULE = "harness.builtin_estimators"
+
+
+def is_privileged(estimator: Estimator) -> bool:
+    """True only for apeloop's own oracles: a plugin cannot grant itself ground truth."""
+    return bool(type(estimator).privileged) and type(estimator).__module__ == PRIVILEGED_MODULE
 
 
 def make_estimator(spec: str) -> Estimator:

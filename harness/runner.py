@@ -30,7 +30,7 @@ import gymnasium as gym
 import numpy as np
 
 from harness.contract import ArticulationEstimate, ContractError, Goal, Observation
-from harness.estimator import Estimator, estimator_config, make_estimator
+from harness.estimator import Estimator, estimator_config, is_privileged, make_estimator
 from harness.geometry import invert_pose, pose_from_wxyz
 from harness.metrics import articulation_errors, summarize, wilson_interval
 
@@ -154,7 +154,7 @@ def run_episode(env: Any, estimator: Estimator, policy: Any, seed: int, config: 
         record.update(failure="bad_observation", error=str(exc))
         return _finish(record, base, t_start)
     estimator.reset(seed)
-    if estimator.privileged:
+    if is_privileged(estimator):
         estimator.receive_ground_truth(gt_world.transformed(cap.extrinsics))
     t0 = time.perf_counter()
     try:
@@ -283,8 +283,11 @@ def summarize_run(records: list[dict[str, Any]], config: EvalConfig, prov: dict[
     n = len(records)
     wins = sum(bool(r["success"]) for r in records)
     lo, hi = wilson_interval(wins, n)
-    gt_parts = [p["name"] for p in records[0]["ground_truth"]["parts"]] if records else []
-    gt_joints = [j["child"] for j in records[0]["ground_truth"]["joints"]] if records else []
+    # Part and joint names from any episode that got as far as the ground truth (a worker that
+    # died before it records none); every episode counts in every metric either way.
+    gt = next((r["ground_truth"] for r in records if "ground_truth" in r), {"parts": [], "joints": []})
+    gt_parts = [p["name"] for p in gt["parts"]]
+    gt_joints = [j["child"] for j in gt["joints"]]
 
     def part_values(name: str, key: str) -> list[float | None]:
         return [r.get("errors", {}).get("parts", {}).get(name, {}).get(key) for r in records]
@@ -303,9 +306,7 @@ def summarize_run(records: list[dict[str, Any]], config: EvalConfig, prov: dict[
         j: {k: summarize(joint_values(j, k)) for k in ("axis_angle_error_deg", "axis_distance_error_m", "state_error")}
         for j in gt_joints
     }
-    revolute = [
-        j["child"] for j in (records[0]["ground_truth"]["joints"] if records else []) if j["type"] == "revolute"
-    ]
+    revolute = [j["child"] for j in gt["joints"] if j["type"] == "revolute"]
     failures: dict[str, int] = {}
     for r in records:
         if r["failure"]:
@@ -364,12 +365,40 @@ def _read_records(path: Path) -> list[dict[str, Any]]:
     return records
 
 
+def _records(config: EvalConfig, seeds: list[int], workers: int, episode_timeout: float) -> Iterable[dict[str, Any]]:
+    if workers <= 0:  # in this process, no watchdog (tests, debugging)
+        from policies.grasp_pull import GraspPullPolicy
+
+        env = make_task_env(config)
+        estimator, policy = make_estimator(config.estimator), GraspPullPolicy()
+        try:
+            for seed in seeds:
+                yield run_episode(env, estimator, policy, seed, config)
+        finally:
+            env.close()
+        return
+    from harness.workers import run_parallel
+
+    yield from run_parallel(config, seeds, workers, episode_timeout)
+
+
 def run_eval(
-    config: EvalConfig, out: Path, on_episode: Callable[[dict[str, Any], int, int], None] | None = None
+    config: EvalConfig,
+    out: Path,
+    on_episode: Callable[[dict[str, Any], int, int], None] | None = None,
+    workers: int = 0,
+    episode_timeout: float = 120.0,
 ) -> dict[str, Any]:
-    """Run (or resume) an evaluation into ``out``; returns the summary."""
+    """Run (or resume) an evaluation into ``out``; returns the summary.
+
+    Args:
+        config: What to evaluate.
+        out: Output directory (created; resumed if it holds the same run).
+        on_episode: Called after each episode with (record, episodes done, episodes wanted).
+        workers: Worker processes, each watched per episode (0: run in this process).
+        episode_timeout: Watchdog limit per episode, seconds (workers > 0).
+    """
     estimator = make_estimator(config.estimator)
-    from policies.grasp_pull import GraspPullPolicy
 
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -392,21 +421,15 @@ def run_eval(
     with episodes_path.open("w") as fh:  # rewrite without a torn line, then append
         for r in records:
             fh.write(json.dumps(r) + "\n")
-    env = make_task_env(config)
-    policy = GraspPullPolicy()
-    try:
-        with episodes_path.open("a") as fh:
-            todo: Iterable[int] = [s for s in wanted if s not in done]
-            for seed in todo:
-                record = run_episode(env, estimator, policy, seed, config)
-                fh.write(json.dumps(record) + "\n")
-                fh.flush()
-                os.fsync(fh.fileno())
-                records.append(record)
-                if on_episode is not None:
-                    on_episode(record, len(records), len(wanted))
-    finally:
-        env.close()
+    todo = [s for s in wanted if s not in done]
+    with episodes_path.open("a") as fh:
+        for record in _records(config, todo, workers, episode_timeout):
+            fh.write(json.dumps(record) + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+            records.append(record)
+            if on_episode is not None:
+                on_episode(record, len(records), len(wanted))
     by_seed = {r["seed"]: r for r in records}
     ordered = [by_seed[s] for s in wanted if s in by_seed]
     summary = summarize_run(ordered, config, provenance(config, estimator))

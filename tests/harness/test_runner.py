@@ -106,3 +106,47 @@ def test_bad_run_inputs_fail_clearly(tmp_path: Path) -> None:
     with pytest.raises(RunError, match="cannot write"):
         run_eval(EvalConfig("OpenDrawer-v1", "oracle", episodes=1), blocker / "sub")
     assert np.isfinite(len(episode_seeds(0, 5)))
+
+
+def test_a_killed_run_resumes_without_losing_or_duplicating(tmp_path: Path) -> None:
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "killed"
+    args = [
+        sys.executable,
+        "-m",
+        "harness.cli",
+        "eval",
+        "--task",
+        "OpenLaptop-v1",
+        "--estimator",
+        "oracle",
+        "--episodes",
+        "8",
+        "--seed",
+        "3",
+        "--out",
+        str(out),
+        "--quiet",
+        "--workers",
+        "0",
+    ]
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    episodes = out / "episodes.jsonl"
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline:
+        if episodes.exists() and len(episodes.read_text().splitlines()) >= 2:
+            break
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)  # mid-episode, as a crash or Ctrl-C would
+    proc.wait()
+    kept = [json.loads(x)["seed"] for x in episodes.read_text().splitlines() if x.strip().endswith("}")]
+    assert 2 <= len(kept) < 8
+    assert subprocess.run(args, capture_output=True, timeout=600).returncode == 0
+    seeds = [json.loads(x)["seed"] for x in episodes.read_text().splitlines()]
+    assert sorted(seeds) == sorted(episode_seeds(3, 8)) and len(seeds) == 8
+    assert seeds[: len(kept)] == kept  # what was recorded before the kill is kept as it was

@@ -1,0 +1,136 @@
+"""Episodes in worker processes, each watched by a per-episode watchdog.
+
+Every worker owns one task environment, estimator and policy and runs the seeds it is sent.
+A worker that dies during an episode (a crash in the simulator or the estimator) or exceeds
+``episode_timeout`` seconds is killed and replaced, and that episode is recorded with failure
+``worker_crashed`` or ``worker_timeout`` and its cause; the run goes on. Records are
+deterministic per seed, so any number of workers gives the same records as a serial run.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import time
+import traceback
+from collections.abc import Callable, Iterator
+from multiprocessing.connection import Connection
+from typing import Any
+
+from harness.runner import EvalConfig
+
+
+def _worker_main(config: EvalConfig, conn: Connection) -> None:
+    from harness.estimator import make_estimator
+    from harness.runner import make_task_env, run_episode
+    from policies.grasp_pull import GraspPullPolicy
+
+    try:
+        env = make_task_env(config)
+        estimator = make_estimator(config.estimator)
+        policy = GraspPullPolicy()
+    except Exception:
+        conn.send(("fatal", traceback.format_exc()))
+        return
+    conn.send(("ready", None))
+    while True:
+        seed = conn.recv()
+        if seed is None:
+            break
+        conn.send(("record", run_episode(env, estimator, policy, seed, config)))
+    env.close()
+
+
+class _Worker:
+    def __init__(self, config: EvalConfig, ctx: Any) -> None:
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_worker_main, args=(config, child), daemon=True)
+        self.proc.start()
+        child.close()
+        self.seed: int | None = None
+        self.started = 0.0
+        self.ready = False
+
+    def kill(self) -> None:
+        if self.proc.is_alive():
+            self.proc.kill()
+        self.proc.join(timeout=5)
+        self.conn.close()
+
+
+def _failed(seed: int, failure: str, error: str) -> dict[str, Any]:
+    return {
+        "seed": seed,
+        "success": False,
+        "failure": failure,
+        "error": error,
+        "timing": {"estimate_s": 0.0, "policy_s": 0.0, "sim_s": 0.0, "episode_s": 0.0},
+    }
+
+
+def run_parallel(
+    config: EvalConfig, seeds: list[int], workers: int, episode_timeout: float = 120.0, startup_timeout: float = 300.0
+) -> Iterator[dict[str, Any]]:
+    """Yield one record per seed (in completion order), running ``workers`` processes."""
+    ctx = mp.get_context("spawn")
+    queue = list(seeds)
+    pool: list[_Worker] = []
+    make: Callable[[], _Worker] = lambda: _Worker(config, ctx)  # noqa: E731
+    try:
+        pool = [make() for _ in range(min(workers, len(queue)))]
+        born = {id(w): time.monotonic() for w in pool}
+        respawns = 0
+        while queue or any(w.seed is not None for w in pool):
+            for w in pool:
+                if w.seed is None and w.ready and queue:
+                    w.seed, w.started = queue.pop(0), time.monotonic()
+                    w.conn.send(w.seed)
+            progressed = False
+            for i, w in enumerate(pool):
+                kind = None
+                if w.conn.poll(0.05):
+                    try:
+                        kind, payload = w.conn.recv()
+                    except (EOFError, OSError):
+                        kind, payload = "dead", None
+                    progressed = True
+                    if kind == "ready":
+                        w.ready = True
+                    elif kind == "record":
+                        w.seed = None
+                        yield payload
+                    elif kind == "fatal":
+                        raise RuntimeError(f"evaluation worker failed to start:\n{payload}")
+                    if kind != "dead":
+                        continue
+                now = time.monotonic()
+                cause = None
+                if kind == "dead" or not w.proc.is_alive():
+                    w.proc.join(timeout=5)
+                    cause = ("worker_crashed", f"worker process exited with code {w.proc.exitcode}")
+                elif w.seed is not None and now - w.started > episode_timeout:
+                    cause = ("worker_timeout", f"episode exceeded the {episode_timeout:.0f} s watchdog")
+                elif not w.ready and now - born[id(w)] > startup_timeout:
+                    raise RuntimeError(f"evaluation worker did not start within {startup_timeout:.0f} s")
+                if cause is not None:
+                    respawns += 1
+                    if respawns > 2 * workers + len(seeds):
+                        raise RuntimeError(f"evaluation workers keep dying ({cause[1]}); giving up")
+                    seed = w.seed
+                    w.kill()
+                    pool[i] = make()
+                    born[id(pool[i])] = time.monotonic()
+                    if seed is not None:
+                        yield _failed(seed, *cause)
+                    progressed = True
+            if not progressed:
+                time.sleep(0.01)
+    finally:
+        for w in pool:
+            try:
+                if w.proc.is_alive():
+                    w.conn.send(None)
+            except (OSError, BrokenPipeError):
+                pass
+        for w in pool:
+            w.proc.join(timeout=5)
+            w.kill()
