@@ -285,7 +285,7 @@ def summarize_run(records: list[dict[str, Any]], config: EvalConfig, prov: dict[
     lo, hi = wilson_interval(wins, n)
     # Part and joint names from any episode that got as far as the ground truth (a worker that
     # died before it records none); every episode counts in every metric either way.
-    gt = next((r["ground_truth"] for r in records if "ground_truth" in r), {"parts": [], "joints": []})
+    gt: dict[str, Any] = next((r["ground_truth"] for r in records if "ground_truth" in r), {"parts": [], "joints": []})
     gt_parts = [p["name"] for p in gt["parts"]]
     gt_joints = [j["child"] for j in gt["joints"]]
 
