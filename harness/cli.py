@@ -49,7 +49,9 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         bar.set_postfix(success=f"{wins}/{done}", last=record["failure"] or "ok")
         bar.refresh()
 
-    summary = run_eval(config, Path(args.out), on_episode, workers=args.workers, episode_timeout=args.episode_timeout)
+    summary = run_eval(
+        config, Path(args.out), on_episode, workers=args.workers, episode_timeout=args.episode_timeout, rerun=args.rerun
+    )
     bar.close()
     lo, hi = summary["success_ci95"]
     print(
@@ -77,6 +79,63 @@ def _cmd_gen_data(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_report(args: argparse.Namespace) -> int:
+    from harness.report import write_report
+
+    runs = [Path(d) for d in args.dirs if not (Path(d) / "sweep.json").exists()]
+    sweeps = [Path(d) for d in args.dirs if (Path(d) / "sweep.json").exists()]
+    path = write_report(runs, Path(args.out), sweeps)
+    print(f"wrote {path}")
+    return 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from harness.compare import compare_runs, to_markdown
+    from harness.results import load_run
+
+    result = compare_runs([load_run(d) for d in args.dirs])
+    print(to_markdown(result))
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=2))
+    return 0
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from harness.sweep import run_sweep
+
+    for task in args.task:
+        run_sweep(
+            task,
+            Path(args.out),
+            args.episodes,
+            args.seed,
+            workers=args.workers,
+            on_point=lambda n, e: print(f"{n}: {e['success_rate']:.2f}", flush=True),
+        )
+    print(f"wrote {args.out}/sweep.json")
+    return 0
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    from harness.gate import check, make_baseline
+    from harness.results import load_run
+
+    run = load_run(args.dir)
+    if args.write_baseline:
+        Path(args.baseline).write_text(json.dumps(make_baseline(run), indent=2) + "\n")
+        print(f"wrote baseline {args.baseline}")
+        return 0
+    violations = check(run, json.loads(Path(args.baseline).read_text()), rel_tol=args.rel_tol)
+    for v in violations:
+        print(f"REGRESSION {v}")
+    if violations:
+        return 1
+    print(
+        f"ok: {run.label} within the baseline's tolerances ({run.summary['successes']}/{run.summary['episodes']} opened)"
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every ``apeloop`` subcommand."""
     parser = argparse.ArgumentParser(
@@ -101,7 +160,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--workers", type=int, default=1, help="worker processes, each watched per episode (0: in-process)")
     p.add_argument("--episode-timeout", type=float, default=120.0, help="watchdog limit per episode, seconds")
+    p.add_argument("--rerun", action="store_true", help="write one rerun recording per episode to OUT/rerun/")
     p.set_defaults(func=_cmd_eval)
+    p = sub.add_parser("report", help="report.md with plots from results (and sweep) directories")
+    p.add_argument("dirs", nargs="+")
+    p.add_argument("--out", default="runs/report")
+    p.set_defaults(func=_cmd_report)
+    p = sub.add_parser("compare", help="paired comparison of runs on the same seeds (exact McNemar)")
+    p.add_argument("dirs", nargs="+", help="the first run is compared with each of the others")
+    p.add_argument("--json", default=None, help="also write the comparison as JSON")
+    p.set_defaults(func=_cmd_compare)
+    p = sub.add_parser("sweep", help="tolerance curves: the noisy oracle over a grid of injected errors")
+    p.add_argument("--task", nargs="+", default=["OpenDrawer-v1", "OpenLaptop-v1"])
+    p.add_argument("--episodes", type=int, default=20)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, default=0)
+    p.add_argument("--out", default="runs/sweep")
+    p.set_defaults(func=_cmd_sweep)
+    p = sub.add_parser("check", help="regression gate: exit 1 when success drops or errors grow beyond sampling noise")
+    p.add_argument("dir")
+    p.add_argument("--baseline", required=True)
+    p.add_argument("--rel-tol", type=float, default=0.10)
+    p.add_argument("--write-baseline", action="store_true", help="write DIR's results as the baseline instead")
+    p.set_defaults(func=_cmd_check)
     p = sub.add_parser("gen-data", help="render DICArt training samples from the tasks (sharded, resumable)")
     p.add_argument("--category", required=True, choices=["drawer", "laptop"])
     p.add_argument("--split", default="train", choices=["train", "val", "test"])

@@ -114,8 +114,23 @@ def _tcp(base: Any) -> np.ndarray:
     return base.agent.tcp.pose.p[0].cpu().numpy().astype(np.float64)
 
 
-def run_episode(env: Any, estimator: Estimator, policy: Any, seed: int, config: EvalConfig) -> dict[str, Any]:
-    """Run one seeded episode and return its record (JSON-able)."""
+def run_episode(
+    env: Any, estimator: Estimator, policy: Any, seed: int, config: EvalConfig, rerun_dir: Path | None = None
+) -> dict[str, Any]:
+    """Run one seeded episode and return its record (JSON-able); with ``rerun_dir``, also write
+    ``<rerun_dir>/<seed>.rrd``."""
+    record = _run_episode(env, estimator, policy, seed, config)
+    if rerun_dir is not None:
+        from harness.rerun_log import write_episode
+
+        rerun_dir.mkdir(parents=True, exist_ok=True)
+        points = np.asarray(record.pop("_points_camera", np.zeros((0, 3))), dtype=np.float64)
+        write_episode(rerun_dir / f"{seed}.rrd", record, points, invert_pose(np.asarray(record["camera_extrinsics"])))
+    record.pop("_points_camera", None)
+    return record
+
+
+def _run_episode(env: Any, estimator: Estimator, policy: Any, seed: int, config: EvalConfig) -> dict[str, Any]:
     from tasks.points import object_points, visible_ratios
 
     t_start = time.perf_counter()
@@ -132,6 +147,7 @@ def run_episode(env: Any, estimator: Estimator, policy: Any, seed: int, config: 
     cap = base.capture()
     gt_world = base.ground_truth()
     record["ground_truth"] = gt_world.to_dict()
+    record["camera_extrinsics"] = cap.extrinsics.tolist()
     record["visible_ratio"] = dict(
         zip(base.asset.part_names, visible_ratios(cap.part_labels, base.amodal_pixel_counts()).tolist(), strict=True)
     )
@@ -153,6 +169,7 @@ def run_episode(env: Any, estimator: Estimator, policy: Any, seed: int, config: 
     except ContractError as exc:
         record.update(failure="bad_observation", error=str(exc))
         return _finish(record, base, t_start)
+    record["_points_camera"] = pc.points
     estimator.reset(seed)
     if is_privileged(estimator):
         estimator.receive_ground_truth(gt_world.transformed(cap.extrinsics))
@@ -365,7 +382,9 @@ def _read_records(path: Path) -> list[dict[str, Any]]:
     return records
 
 
-def _records(config: EvalConfig, seeds: list[int], workers: int, episode_timeout: float) -> Iterable[dict[str, Any]]:
+def _records(
+    config: EvalConfig, seeds: list[int], workers: int, episode_timeout: float, rerun_dir: Path | None
+) -> Iterable[dict[str, Any]]:
     if workers <= 0:  # in this process, no watchdog (tests, debugging)
         from policies.grasp_pull import GraspPullPolicy
 
@@ -373,13 +392,13 @@ def _records(config: EvalConfig, seeds: list[int], workers: int, episode_timeout
         estimator, policy = make_estimator(config.estimator), GraspPullPolicy()
         try:
             for seed in seeds:
-                yield run_episode(env, estimator, policy, seed, config)
+                yield run_episode(env, estimator, policy, seed, config, rerun_dir)
         finally:
             env.close()
         return
     from harness.workers import run_parallel
 
-    yield from run_parallel(config, seeds, workers, episode_timeout)
+    yield from run_parallel(config, seeds, workers, episode_timeout, rerun_dir=rerun_dir)
 
 
 def run_eval(
@@ -388,6 +407,7 @@ def run_eval(
     on_episode: Callable[[dict[str, Any], int, int], None] | None = None,
     workers: int = 0,
     episode_timeout: float = 120.0,
+    rerun: bool = False,
 ) -> dict[str, Any]:
     """Run (or resume) an evaluation into ``out``; returns the summary.
 
@@ -397,6 +417,7 @@ def run_eval(
         on_episode: Called after each episode with (record, episodes done, episodes wanted).
         workers: Worker processes, each watched per episode (0: run in this process).
         episode_timeout: Watchdog limit per episode, seconds (workers > 0).
+        rerun: Also write one rerun recording per episode to ``out/rerun/<seed>.rrd``.
     """
     estimator = make_estimator(config.estimator)
 
@@ -423,7 +444,7 @@ def run_eval(
             fh.write(json.dumps(r) + "\n")
     todo = [s for s in wanted if s not in done]
     with episodes_path.open("a") as fh:
-        for record in _records(config, todo, workers, episode_timeout):
+        for record in _records(config, todo, workers, episode_timeout, out / "rerun" if rerun else None):
             fh.write(json.dumps(record) + "\n")
             fh.flush()
             os.fsync(fh.fileno())

@@ -14,12 +14,13 @@ import time
 import traceback
 from collections.abc import Callable, Iterator
 from multiprocessing.connection import Connection
+from pathlib import Path
 from typing import Any
 
 from harness.runner import EvalConfig
 
 
-def _worker_main(config: EvalConfig, conn: Connection) -> None:
+def _worker_main(config: EvalConfig, conn: Connection, rerun_dir: Path | None) -> None:
     from harness.estimator import make_estimator
     from harness.runner import make_task_env, run_episode
     from policies.grasp_pull import GraspPullPolicy
@@ -36,14 +37,14 @@ def _worker_main(config: EvalConfig, conn: Connection) -> None:
         seed = conn.recv()
         if seed is None:
             break
-        conn.send(("record", run_episode(env, estimator, policy, seed, config)))
+        conn.send(("record", run_episode(env, estimator, policy, seed, config, rerun_dir)))
     env.close()
 
 
 class _Worker:
-    def __init__(self, config: EvalConfig, ctx: Any) -> None:
+    def __init__(self, config: EvalConfig, ctx: Any, rerun_dir: Path | None) -> None:
         self.conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=_worker_main, args=(config, child), daemon=True)
+        self.proc = ctx.Process(target=_worker_main, args=(config, child, rerun_dir), daemon=True)
         self.proc.start()
         child.close()
         self.seed: int | None = None
@@ -68,13 +69,18 @@ def _failed(seed: int, failure: str, error: str) -> dict[str, Any]:
 
 
 def run_parallel(
-    config: EvalConfig, seeds: list[int], workers: int, episode_timeout: float = 120.0, startup_timeout: float = 300.0
+    config: EvalConfig,
+    seeds: list[int],
+    workers: int,
+    episode_timeout: float = 120.0,
+    startup_timeout: float = 300.0,
+    rerun_dir: Path | None = None,
 ) -> Iterator[dict[str, Any]]:
     """Yield one record per seed (in completion order), running ``workers`` processes."""
     ctx = mp.get_context("spawn")
     queue = list(seeds)
     pool: list[_Worker] = []
-    make: Callable[[], _Worker] = lambda: _Worker(config, ctx)  # noqa: E731
+    make: Callable[[], _Worker] = lambda: _Worker(config, ctx, rerun_dir)  # noqa: E731
     try:
         pool = [make() for _ in range(min(workers, len(queue)))]
         born = {id(w): time.monotonic() for w in pool}
