@@ -35,11 +35,16 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from harness.estimator import make_estimator
-    from harness.runner import EvalConfig, run_eval
+    from harness.runner import PRESETS, EvalConfig, run_eval
 
-    config = EvalConfig(args.task, args.estimator, args.episodes, args.seed, args.split, args.depth_noise)
+    if args.preset not in PRESETS:
+        raise ValueError(f"unknown preset {args.preset!r}; choose one of {sorted(PRESETS)}")
+    preset = PRESETS[args.preset]
+    episodes = args.episodes if args.episodes is not None else preset["episodes"]
+    seed = args.seed if args.seed is not None else preset["seed"]
+    config = EvalConfig(args.task, args.estimator, episodes, seed, args.split, args.depth_noise)
     make_estimator(args.estimator)  # fail on a bad spec before any output
-    bar = tqdm(total=args.episodes, desc=f"{args.task} {args.estimator}", unit="ep", disable=args.quiet)
+    bar = tqdm(total=episodes, desc=f"{args.task} {args.estimator}", unit="ep", disable=args.quiet)
     wins = 0
 
     def on_episode(record: dict, done: int, total: int) -> None:
@@ -152,8 +157,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--estimator", required=True, help="spec NAME[:key=value,...], e.g. oracle, noisy-oracle:trans_m=0.05"
     )
-    p.add_argument("--episodes", type=int, default=100)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--preset", default="full", help="episode count and seed: full (100 episodes, seed 0) or ci (6, seed 0)"
+    )
+    p.add_argument("--episodes", type=int, default=None, help="overrides the preset")
+    p.add_argument("--seed", type=int, default=None, help="overrides the preset")
     p.add_argument("--split", default="test")
     p.add_argument("--depth-noise", default="none")
     p.add_argument("--out", required=True)

@@ -75,6 +75,14 @@ class EvalConfig:
             raise RunError(f"episodes must be >= 1, got {self.episodes}")
 
 
+PRESETS: dict[str, dict[str, int]] = {
+    # A few fixed seeds for CI regression runs: about ten seconds a task on a laptop CPU.
+    "ci": {"episodes": 6, "seed": 0},
+    # The numbers the project reports.
+    "full": {"episodes": 100, "seed": 0},
+}
+
+
 def episode_seeds(seed: int, n: int) -> list[int]:
     """Seeds of a run's episodes: ``(seed * 1_000_003 + i) mod 2**31``; prefix-stable in ``n``."""
     return [(seed * 1_000_003 + i) % 2**31 for i in range(n)]

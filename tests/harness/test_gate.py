@@ -1,0 +1,47 @@
+"""The regression gate on the CI preset, against the baselines committed in tests/baselines."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from harness.cli import main
+from harness.gate import check
+from harness.results import load_run
+from harness.runner import PRESETS, EvalConfig, run_eval
+
+BASELINES = Path(__file__).parents[1] / "baselines"
+
+
+@pytest.fixture(scope="module")
+def ci_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    out = {}
+    for spec in ("oracle", "noisy-oracle:trans_m=0.03"):
+        d = tmp_path_factory.mktemp("ci") / spec.replace(":", "_").replace("=", "_")
+        run_eval(EvalConfig("OpenDrawer-v1", spec, **PRESETS["ci"]), d)
+        out[spec] = d
+    return out
+
+
+def test_gate_passes_the_true_baselines(ci_runs: dict[str, Path]) -> None:
+    for spec, d in ci_runs.items():
+        name = spec.replace(":", "_").replace("=", "_")
+        assert main(["check", str(d), "--baseline", str(BASELINES / f"ci-OpenDrawer-v1-{name}.json")]) == 0
+
+
+def test_gate_fails_doctored_baselines(
+    ci_runs: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    base = json.loads((BASELINES / "ci-OpenDrawer-v1-noisy-oracle_trans_m_0.03.json").read_text())
+    better = dict(base, success_rate=1.0, successes=100, episodes=100)
+    better["median_target_errors"] = dict(base["median_target_errors"], translation_error_m=0.01)
+    path = tmp_path / "doctored.json"
+    path.write_text(json.dumps(better))
+    assert main(["check", str(ci_runs["noisy-oracle:trans_m=0.03"]), "--baseline", str(path)]) == 1
+    out = capsys.readouterr().out
+    assert "REGRESSION success_rate" in out and "REGRESSION median translation_error_m" in out
+    # a baseline only slightly better than the run is within sampling noise
+    close = dict(base, success_rate=min(1.0, base["success_rate"] + 0.1))
+    assert check(load_run(ci_runs["noisy-oracle:trans_m=0.03"]), close) == []
+    with pytest.raises(ValueError, match="baseline is for estimator"):
+        check(load_run(ci_runs["oracle"]), base)
