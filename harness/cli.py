@@ -141,6 +141,18 @@ def _cmd_check(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train(args: argparse.Namespace) -> int:
+    import torch
+
+    from dicart.train import TrainConfig, train
+
+    torch.set_num_threads(args.threads)
+    config = TrainConfig(args.category, epochs=args.epochs, batch=args.batch, seed=args.seed)
+    path = train(config, Path(args.data), Path(args.val), Path(args.out))
+    print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every ``apeloop`` subcommand."""
     parser = argparse.ArgumentParser(
@@ -200,6 +212,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--out", required=True)
     p.set_defaults(func=_cmd_gen_data)
+    p = sub.add_parser("train", help="train DICArt on generated data (resumes from OUT/last.pt)")
+    p.add_argument("--category", required=True, choices=["drawer", "laptop"])
+    p.add_argument("--data", required=True, help="gen-data directory of the train split")
+    p.add_argument("--val", required=True, help="gen-data directory of the val split")
+    p.add_argument("--epochs", type=int, default=30)
+    p.add_argument("--batch", type=int, default=64)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=_cmd_train)
     p = sub.add_parser("bench-tasks", help="reset+render time and control steps/s beside ManiSkill's PushCube-v1")
     p.add_argument("--resets", type=int, default=5)
     p.add_argument("--steps", type=int, default=200)

@@ -1,0 +1,126 @@
+"""The DICArt network: a point encoder, the token denoiser and the kinematic heads.
+
+Plain PyTorch, no custom kernels, sized to train on a laptop CPU.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import torch
+from torch import nn
+
+from dicart.tokenizer import TOKENS_PER_PART
+
+
+@dataclasses.dataclass(frozen=True)
+class NetConfig:
+    """Network sizes (defaults train on 2 CPU cores)."""
+
+    bins: int = 360
+    n_parts: int = 4
+    width: int = 128  # transformer width
+    layers: int = 4
+    heads: int = 4
+    point_width: int = 128  # per-point feature width
+    dropout: float = 0.0
+    memory_points: int = 128  # point features the tokens cross-attend to (points arrive shuffled)
+
+    @property
+    def n_tokens(self) -> int:
+        return self.n_parts * TOKENS_PER_PART
+
+    @property
+    def n_joints(self) -> int:
+        return self.n_parts - 1
+
+
+class PointEncoder(nn.Module):
+    """Shared per-point MLP; returns per-point features (B, N, C) and a global feature (B, 2C)."""
+
+    def __init__(self, width: int) -> None:
+        super().__init__()
+        self.mlp = nn.Sequential(nn.Linear(3, 64), nn.GELU(), nn.Linear(64, 128), nn.GELU(), nn.Linear(128, width))
+        self.mlp2 = nn.Sequential(nn.Linear(2 * width, width), nn.GELU(), nn.Linear(width, width))
+
+    def forward(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        f = self.mlp(points)  # (B, N, C)
+        g = f.max(dim=1).values  # (B, C)
+        f = self.mlp2(torch.cat([f, g[:, None].expand_as(f)], dim=-1))  # (B, N, C): local + global context
+        return f, torch.cat([f.max(dim=1).values, f.mean(dim=1)], dim=-1)  # (B, N, C), (B, 2C)
+
+
+def timestep_embedding(t: torch.Tensor, dim: int, steps: int) -> torch.Tensor:
+    """Sinusoidal embedding (B, dim) of integer steps t (B,)."""
+    half = dim // 2
+    freqs = torch.exp(-math.log(10_000.0) * torch.arange(half, dtype=torch.float32) / half)
+    angles = (t.float() / steps * 1000.0)[:, None] * freqs[None]
+    return torch.cat([torch.sin(angles), torch.cos(angles)], dim=-1)
+
+
+class DICArtNet(nn.Module):
+    """x0 logits for every pose token from (x_t, t, points), plus the kinematic heads.
+
+    Heads (camera frame, point-cloud-centroid origin, metres):
+        ``axis`` (J, 3) joint directions u; ``pivot`` (J, 3) the axis point nearest the
+        centroid; ``motion`` (J, 3) motion axis b, orthogonalised against u; ``rest_dir`` (J, 3)
+        the rest direction of b in the parent's canonical frame; ``rest_offset`` (J, 3) the
+        child's closed-state box centre in the parent frame; ``slide`` (J,) prismatic state;
+        ``extents`` (P, 3) box half-sizes.
+    """
+
+    def __init__(self, config: NetConfig, steps: int) -> None:
+        super().__init__()
+        c = config
+        self.config, self.steps = c, steps
+        self.points = PointEncoder(c.point_width)
+        self.point_proj = nn.Linear(c.point_width, c.width)
+        self.token_embed = nn.Embedding(TOKENS_PER_PART * (c.bins + 1), c.width)
+        self.pos_embed = nn.Parameter(torch.zeros(1, c.n_tokens, c.width))
+        self.time_mlp = nn.Sequential(nn.Linear(c.width, c.width), nn.GELU(), nn.Linear(c.width, c.width))
+        self.cond_proj = nn.Linear(2 * c.point_width, c.width)
+        layer = nn.TransformerDecoderLayer(c.width, c.heads, 2 * c.width, c.dropout, batch_first=True, norm_first=True)
+        self.decoder = nn.TransformerDecoder(layer, c.layers)
+        self.out = nn.Sequential(nn.LayerNorm(c.width), nn.Linear(c.width, c.bins))
+        j, p = c.n_joints, c.n_parts
+        hidden = 256
+        self.kin_head = nn.Sequential(
+            nn.Linear(2 * c.point_width, hidden),
+            nn.GELU(),
+            nn.Linear(hidden, hidden),
+            nn.GELU(),
+            nn.Linear(hidden, j * 16 + p * 3),
+        )
+        nn.init.normal_(self.pos_embed, std=0.02)
+
+    def encode(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Point features (B, N, width) for cross-attention and the global feature (B, 2C)."""
+        f, g = self.points(points)  # (B, N, C), (B, 2C)
+        return self.point_proj(f[:, : self.config.memory_points]), g  # (B, M, W): a random subset
+
+    def denoise(self, xt: torch.Tensor, t: torch.Tensor, memory: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
+        """x0 logits (B, L, K) for tokens x_t (B, L) at steps t (B,)."""
+        slot = torch.arange(xt.shape[1], device=xt.device) % TOKENS_PER_PART  # (L,)
+        h = self.token_embed(slot * (self.config.bins + 1) + xt) + self.pos_embed[:, : xt.shape[1]]  # (B, L, W)
+        cond = self.time_mlp(timestep_embedding(t, self.config.width, self.steps)) + self.cond_proj(g)  # (B, W)
+        h = h + cond[:, None]
+        return self.out(self.decoder(h, memory))  # (B, L, K)
+
+    def kinematics(self, g: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The kinematic heads from the global feature (B, 2C)."""
+        c = self.config
+        j, p = c.n_joints, c.n_parts
+        raw = self.kin_head(g)  # (B, J*16 + P*3)
+        jr = raw[:, : j * 16].reshape(-1, j, 16)  # (B, J, 16)
+        axis = nn.functional.normalize(jr[..., 0:3], dim=-1)
+        motion = jr[..., 6:9] - (jr[..., 6:9] * axis).sum(-1, keepdim=True) * axis  # orthogonal to u
+        return {
+            "axis": axis,
+            "pivot": jr[..., 3:6],
+            "motion": nn.functional.normalize(motion, dim=-1),
+            "rest_dir": nn.functional.normalize(jr[..., 9:12], dim=-1),
+            "rest_offset": jr[..., 12:15],
+            "slide": jr[..., 15],
+            "extents": nn.functional.softplus(raw[:, j * 16 :].reshape(-1, p, 3)) + 1e-3,
+        }

@@ -1,0 +1,219 @@
+"""Training DICArt (``apeloop train``): a model-agnostic loop over the generated dataset.
+
+Every epoch logs the losses and validation errors to ``OUT/log.jsonl``, saves
+``OUT/last.pt`` (model, optimiser, epoch, config; resumed automatically after a kill) and
+``OUT/model.pt`` (weights and config only: the file the estimator loads). Checkpoints hold
+tensors and JSON text only and are read with ``torch.load(weights_only=True)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from dicart.data import load_dataset
+from dicart.diffusion import DiscreteDiffusion
+from dicart.kinematics import head_targets
+from dicart.network import DICArtNet, NetConfig
+from dicart.tokenizer import PoseTokenizer
+
+JOINT_KIND = {"drawer": "prismatic", "laptop": "revolute"}
+N_PARTS = {"drawer": 4, "laptop": 2}
+
+
+class CheckpointError(ValueError):
+    """A checkpoint is missing, corrupt or for another configuration."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """A training run (paper: lr 1e-3, batch 96, 200 epochs, T = 100, K = 360; the defaults
+    here are cut to fit two CPU cores in a few hours)."""
+
+    category: str
+    epochs: int = 30
+    batch: int = 64
+    lr: float = 1e-3
+    steps: int = 100
+    bins: int = 360
+    trans_range: float = 0.5
+    uniform_mix: float = 0.0
+    label_sigma: float = 1.0
+    kin_weight: float = 5.0
+    seed: int = 0
+    val_samples: int = 64
+    val_reverse_steps: int = 20
+
+
+def prepare(data: dict[str, np.ndarray], category: str, tok: PoseTokenizer) -> dict[str, torch.Tensor]:
+    """Centred points, tokens and head targets as tensors."""
+    pts = data["points"].astype(np.float64)
+    centroid = pts.mean(axis=1)  # (N, 3)
+    poses = data["poses"].astype(np.float64)  # (N, P, 4, 4)
+    trans = poses[:, :, :3, 3] - centroid[:, None]
+    tokens = tok.encode(poses[:, :, :3, :3], trans)
+    kind = JOINT_KIND[category]
+    keys = ("axis", "pivot", "motion", "rest_dir", "rest_offset", "slide")
+    heads: dict[str, list[Any]] = {k: [] for k in keys}
+    for i in range(len(pts)):
+        per = [
+            head_targets(
+                poses[i, 0],
+                poses[i, j + 1],
+                kind,
+                data["axes"][i, j].astype(np.float64),
+                data["pivots"][i, j].astype(np.float64),
+                float(data["states"][i, j]),
+                centroid[i],
+            )
+            for j in range(poses.shape[1] - 1)
+        ]
+        for k in keys:
+            heads[k].append(np.stack([p[k] for p in per]))
+    out = {
+        "points": torch.tensor(pts - centroid[:, None], dtype=torch.float32),
+        "tokens": torch.tensor(tokens),
+        "extents": torch.tensor(data["extents"], dtype=torch.float32),
+    }
+    out.update({k: torch.tensor(np.asarray(v), dtype=torch.float32) for k, v in heads.items()})
+    return out
+
+
+def _cos(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    return (1 - (a * b).sum(-1)).mean()
+
+
+def kin_loss(pred: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], kind: str) -> torch.Tensor:
+    """Regression loss of the kinematic heads."""
+    loss = (
+        _cos(pred["axis"], batch["axis"])
+        + F.l1_loss(pred["pivot"], batch["pivot"])
+        + F.l1_loss(pred["rest_offset"], batch["rest_offset"])
+    )
+    loss = loss + F.l1_loss(pred["extents"], batch["extents"])
+    if kind == "revolute":
+        loss = loss + _cos(pred["motion"], batch["motion"]) + _cos(pred["rest_dir"], batch["rest_dir"])
+    else:
+        loss = loss + F.l1_loss(pred["slide"], batch["slide"])
+    return loss
+
+
+def save_checkpoint(path: Path, model: DICArtNet, config: TrainConfig, extra: dict[str, Any] | None = None) -> None:
+    """Write a checkpoint (tensors and JSON text only) atomically."""
+    blob = {
+        "state_dict": model.state_dict(),
+        "config": json.dumps({"train": dataclasses.asdict(config), "net": dataclasses.asdict(model.config)}),
+    }
+    blob.update(extra or {})
+    tmp = path.with_suffix(".tmp")
+    torch.save(blob, tmp)
+    tmp.replace(path)
+
+
+def load_checkpoint(path: Path) -> tuple[DICArtNet, TrainConfig, dict[str, Any]]:
+    """Rebuild the network from a checkpoint; never executes code from the file."""
+    if not Path(path).is_file():
+        raise CheckpointError(f"checkpoint {path} does not exist")
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=True)
+        cfg = json.loads(blob["config"])
+        train = TrainConfig(**cfg["train"])
+        net = DICArtNet(NetConfig(**cfg["net"]), train.steps)
+        net.load_state_dict(blob["state_dict"])
+    except CheckpointError:
+        raise
+    except Exception as exc:
+        raise CheckpointError(f"{path}: not a usable DICArt checkpoint ({type(exc).__name__}: {exc})") from exc
+    return net, train, blob
+
+
+@torch.no_grad()
+def validate(
+    net: DICArtNet, diffusion: DiscreteDiffusion, tok: PoseTokenizer, val: dict[str, torch.Tensor], config: TrainConfig
+) -> dict[str, float]:
+    """Median rotation (deg) and translation (m) errors per part on validation samples (bin-centre decoding, flow reverse)."""
+    from harness.metrics import rotation_error_deg
+
+    net.eval()
+    n = min(config.val_samples, len(val["points"]))
+    memory, g = net.encode(val["points"][:n])
+    gen = torch.Generator().manual_seed(0)
+    _, probs = diffusion.sample(
+        lambda x, t: net.denoise(x, t, memory, g), n, net.config.n_tokens, "flow", config.val_reverse_steps, gen
+    )
+    rot, trans = tok.decode_probs(probs.numpy())
+    rot_gt, trans_gt = tok.decode(val["tokens"][:n].numpy())
+    out = {}
+    for p in range(net.config.n_parts):
+        out[f"rot_deg_{p}"] = float(
+            np.median([rotation_error_deg(a, b) for a, b in zip(rot[:, p], rot_gt[:, p], strict=True)])
+        )
+        out[f"trans_m_{p}"] = float(np.median(np.linalg.norm(trans[:, p] - trans_gt[:, p], axis=-1)))
+    net.train()
+    return out
+
+
+def train(config: TrainConfig, train_dir: Path, val_dir: Path, out: Path, log: Any = print) -> Path:
+    """Train (or resume) into ``out``; returns the path of ``model.pt``."""
+    torch.manual_seed(config.seed)
+    out.mkdir(parents=True, exist_ok=True)
+    tok = PoseTokenizer(config.bins, config.trans_range)
+    diffusion = DiscreteDiffusion(config.bins, config.steps, config.uniform_mix)
+    data = prepare(load_dataset(train_dir), config.category, tok)
+    val = prepare(load_dataset(val_dir), config.category, tok)
+    net = DICArtNet(NetConfig(bins=config.bins, n_parts=N_PARTS[config.category]), config.steps)
+    opt = torch.optim.Adam(net.parameters(), lr=config.lr)
+    start = 0
+    last = out / "last.pt"
+    if last.exists():
+        net, saved, blob = load_checkpoint(last)
+        if dataclasses.asdict(saved) | {"epochs": 0} != dataclasses.asdict(config) | {"epochs": 0}:
+            raise CheckpointError(f"{last} was trained with another configuration: {saved}")
+        opt = torch.optim.Adam(net.parameters(), lr=config.lr)
+        opt.load_state_dict(blob["optimizer"])
+        start = int(blob["epoch"]) + 1
+        log(f"resuming from epoch {start}")
+    kind = JOINT_KIND[config.category]
+    n = len(data["points"])
+    gen = torch.Generator().manual_seed(config.seed)
+    for epoch in range(start, config.epochs):
+        t0 = time.time()
+        perm = torch.randperm(n, generator=torch.Generator().manual_seed(config.seed * 1000 + epoch))
+        totals = np.zeros(2)
+        batches = 0
+        for i in range(0, n - config.batch + 1, config.batch):
+            idx = perm[i : i + config.batch]
+            b = {k: v[idx] for k, v in data.items()}
+            t = torch.randint(1, config.steps + 1, (len(idx),), generator=gen)
+            xt = diffusion.q_sample(b["tokens"], t, gen)
+            memory, g = net.encode(b["points"])
+            logits = net.denoise(xt, t, memory, g)
+            l_tok = diffusion.loss(logits, b["tokens"], xt, t, tok.soft_labels(b["tokens"], config.label_sigma))
+            l_kin = kin_loss(net.kinematics(g), b, kind)
+            loss = l_tok + config.kin_weight * l_kin
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            totals += [l_tok.item(), l_kin.item()]
+            batches += 1
+        metrics = validate(net, diffusion, tok, val, config)
+        entry = {
+            "epoch": epoch,
+            "token_loss": totals[0] / max(batches, 1),
+            "kin_loss": totals[1] / max(batches, 1),
+            "seconds": time.time() - t0,
+            **metrics,
+        }
+        with (out / "log.jsonl").open("a") as fh:
+            fh.write(json.dumps(entry) + "\n")
+        log(json.dumps(entry))
+        save_checkpoint(last, net, config, {"optimizer": opt.state_dict(), "epoch": torch.tensor(epoch)})
+        save_checkpoint(out / "model.pt", net, config)
+    return out / "model.pt"
