@@ -23,8 +23,9 @@ from dicart.diffusion import DiscreteDiffusion
 from dicart.kinematics import head_targets
 from dicart.network import DICArtNet, NetConfig
 from dicart.tokenizer import PoseTokenizer
+from harness.contract import JointType
 
-JOINT_KIND = {"drawer": "prismatic", "laptop": "revolute"}
+JOINT_KIND: dict[str, JointType] = {"drawer": "prismatic", "laptop": "revolute"}
 N_PARTS = {"drawer": 4, "laptop": 2}
 
 

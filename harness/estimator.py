@@ -46,6 +46,7 @@ ESTIMATORS: Registry[type[Estimator]] = Registry("estimator")
 ESTIMATORS.register("oracle", "harness.builtin_estimators:OracleEstimator")
 ESTIMATORS.register("noisy-oracle", "harness.builtin_estimators:NoisyOracleEstimator")
 ESTIMATORS.register("dummy", "harness.builtin_estimators:DummyEstimator")
+ESTIMATORS.register("dicart", "dicart.estimator:DICArtEstimator")
 ESTIMATORS.load_entry_points("apeloop.estimators")
 
 
