@@ -105,8 +105,8 @@ class DiscreteDiffusion:
         generator: torch.Generator | None = None,
         tau: float = 1.0,
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Run the reverse process from pure noise; returns (x0 tokens (B, L), x0 probabilities
-        (B, L, K) of the last step).
+        """Run the reverse process from pure noise; returns (x0 tokens (B, L), and per token the
+        predicted x0 distribution (B, L, K) of the step at which it took its final value).
 
         Args:
             denoiser: The network.
@@ -123,20 +123,30 @@ class DiscreteDiffusion:
         ts = torch.linspace(self.steps, 0, n + 1).round().long()
         x = self.sample_noise((batch, length), generator)
         probs = torch.full((batch, length, self.bins), 1.0 / self.bins)
+        final = probs.clone()  # per token: the distribution it was decoded from when it took its value
         for t, s in zip(ts[:-1].tolist(), ts[1:].tolist(), strict=True):
             tt = torch.full((batch,), t, dtype=torch.int64)
             probs = F.softmax(denoiser(x, tt), dim=-1)
             x0_hat = probs.argmax(-1)
+            if self.uniform_mix == 0.0:
+                # The loss never scores predictions at clean positions; with absorbing noise every
+                # non-[MASK] token is clean, so it is its own x0 (and keeps its distribution).
+                unmasked = x != self.mask_id
+                x0_hat = torch.where(unmasked, x, x0_hat)
+                probs = torch.where(unmasked[..., None], final, probs)
             a_t, a_s = 1.0 - t / self.steps, 1.0 - s / self.steps
             if s == 0:
-                x = x0_hat
+                x_next = x0_hat
+            elif reverse == "flow":
+                x_next = self._flow_step(x, x0_hat, a_t, a_s, generator, tau)
+            else:
+                x_next = self._vanilla_step(x, probs, a_t, a_s, generator)
+            changed = (x_next != x) & (x_next != self.mask_id)
+            final = torch.where(changed[..., None], probs, final)
+            x = x_next
+            if s == 0:
                 break
-            x = (
-                self._flow_step(x, x0_hat, a_t, a_s, generator, tau)
-                if reverse == "flow"
-                else self._vanilla_step(x, probs, a_t, a_s, generator)
-            )
-        return x, probs
+        return x, final
 
     def _bernoulli(self, p: torch.Tensor, generator: torch.Generator | None, tau: float) -> torch.Tensor:
         """Hard Gumbel-softmax draw of a binary choice with probability ``p``."""
