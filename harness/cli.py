@@ -153,6 +153,19 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench_dicart(args: argparse.Namespace) -> int:
+    import torch
+
+    from dicart import bench
+
+    torch.set_num_threads(args.threads)
+    r = bench.run(args.category, args.steps, args.hypotheses, args.repeats, args.checkpoint)
+    print(
+        f"dicart {r['category']}: {r['steps']} reverse steps, {r['hypotheses']} hypothesis(es): median {r['median_s']:.3f} s (min {r['min_s']:.3f}, max {r['max_s']:.3f}) over {r['repeats']} estimates"
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every ``apeloop`` subcommand."""
     parser = argparse.ArgumentParser(
@@ -222,6 +235,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--out", required=True)
     p.set_defaults(func=_cmd_train)
+    p = sub.add_parser("bench-dicart", help="median DICArt estimate latency on rendered observations")
+    p.add_argument("--category", default="drawer", choices=["drawer", "laptop"])
+    p.add_argument("--steps", type=int, default=100)
+    p.add_argument("--hypotheses", type=int, default=1)
+    p.add_argument("--repeats", type=int, default=20)
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--checkpoint", default=None)
+    p.set_defaults(func=_cmd_bench_dicart)
     p = sub.add_parser("bench-tasks", help="reset+render time and control steps/s beside ManiSkill's PushCube-v1")
     p.add_argument("--resets", type=int, default=5)
     p.add_argument("--steps", type=int, default=200)
