@@ -150,3 +150,23 @@ def test_a_killed_run_resumes_without_losing_or_duplicating(tmp_path: Path) -> N
     seeds = [json.loads(x)["seed"] for x in episodes.read_text().splitlines()]
     assert sorted(seeds) == sorted(episode_seeds(3, 8)) and len(seeds) == 8
     assert seeds[: len(kept)] == kept  # what was recorded before the kill is kept as it was
+
+
+@pytest.mark.parametrize("fill, fragment", [(0.0, "not in view"), (float("nan"), "NaN")])
+def test_empty_or_nan_depth_is_a_recorded_bad_observation(
+    drawer_env: Any, fill: float, fragment: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import dataclasses
+
+    base = drawer_env.unwrapped
+    real = type(base).capture
+
+    def broken(self: Any) -> Any:
+        cap = real(self)
+        return dataclasses.replace(cap, depth=np.full_like(cap.depth, fill))
+
+    monkeypatch.setattr(type(base), "capture", broken)
+    record = run_episode(
+        drawer_env, make_estimator("oracle"), GraspPullPolicy(), 8, EvalConfig("OpenDrawer-v1", "oracle")
+    )
+    assert record["failure"] == "bad_observation" and fragment in record["error"] and not record["success"]
