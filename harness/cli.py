@@ -42,7 +42,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     preset = PRESETS[args.preset]
     episodes = args.episodes if args.episodes is not None else preset["episodes"]
     seed = args.seed if args.seed is not None else preset["seed"]
-    config = EvalConfig(args.task, args.estimator, episodes, seed, args.split, args.depth_noise)
+    config = EvalConfig(args.task, args.estimator, episodes, seed, args.split, args.depth_noise, asset=args.asset)
     make_estimator(args.estimator)  # fail on a bad spec before any output
     bar = tqdm(total=episodes, desc=f"{args.task} {args.estimator}", unit="ep", disable=args.quiet)
     wins = 0
@@ -189,6 +189,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=None, help="overrides the preset")
     p.add_argument("--split", default="test")
     p.add_argument("--depth-noise", default="none")
+    p.add_argument(
+        "--asset", default=None, help="evaluate on your own URDF directory (PartNet-Mobility layout + apeloop.json)"
+    )
     p.add_argument("--out", required=True)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--workers", type=int, default=1, help="worker processes, each watched per episode (0: in-process)")

@@ -54,6 +54,8 @@ class EvalConfig:
         split: Instance split to evaluate on (held-out ``test`` by default).
         depth_noise: Depth-noise preset.
         n_points: Points in the observation's point cloud.
+        asset: A user URDF directory (PartNet-Mobility layout with ``apeloop.json``) to
+            evaluate on instead of the procedural instances.
     """
 
     task: str
@@ -63,6 +65,7 @@ class EvalConfig:
     split: str = "test"
     depth_noise: str = "none"
     n_points: int = 1024
+    asset: str | None = None
 
     def __post_init__(self) -> None:
         if self.task not in TASK_CATEGORY:
@@ -109,9 +112,12 @@ def make_task_env(config: EvalConfig) -> Any:
     """The task environment the runner drives (CPU, absolute joint targets, render on demand)."""
     import tasks  # noqa: F401  (registers the tasks)
 
-    return gym.make(
-        config.task, obs_mode="none", control_mode="pd_joint_pos", split=config.split, depth_noise=config.depth_noise
-    )
+    kwargs: dict[str, Any] = {"split": config.split, "depth_noise": config.depth_noise}
+    if config.asset is not None:
+        from tasks.assets.urdf import load_urdf_asset
+
+        kwargs["asset"] = load_urdf_asset(config.asset)
+    return gym.make(config.task, obs_mode="none", control_mode="pd_joint_pos", **kwargs)
 
 
 def _finger_gap(base: Any) -> float:
@@ -428,7 +434,10 @@ def run_eval(
         rerun: Also write one rerun recording per episode to ``out/rerun/<seed>.rrd``.
     """
     estimator = make_estimator(config.estimator)
+    if config.asset is not None:
+        from tasks.assets.urdf import load_urdf_asset
 
+        load_urdf_asset(config.asset)  # a broken asset fails here, before anything is written
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / ".write-test"

@@ -21,3 +21,59 @@ def test_bad_command_lines_get_one_clear_line(
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0]
     assert not out.exists()  # nothing created, nothing destroyed
+
+
+def test_user_urdf_through_the_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from tests.tasks.test_urdf import _write_asset
+
+    good = _write_asset(tmp_path / "notebook")
+    out = tmp_path / "run"
+    assert (
+        main(
+            [
+                "eval",
+                "--task",
+                "OpenLaptop-v1",
+                "--estimator",
+                "oracle",
+                "--asset",
+                str(good),
+                "--episodes",
+                "1",
+                "--out",
+                str(out),
+                "--quiet",
+                "--workers",
+                "0",
+            ]
+        )
+        == 0
+    )
+    record = json.loads((out / "episodes.jsonl").read_text())
+    assert record["instance"] == "urdf/notebook" and record["failure"] != "estimator_failure"
+    broken = _write_asset(tmp_path / "broken", mesh=False)
+    capsys.readouterr()
+    assert (
+        main(
+            [
+                "eval",
+                "--task",
+                "OpenLaptop-v1",
+                "--estimator",
+                "oracle",
+                "--asset",
+                str(broken),
+                "--episodes",
+                "1",
+                "--out",
+                str(tmp_path / "run2"),
+                "--quiet",
+            ]
+        )
+        == 2
+    )
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "lid.obj does not exist" in err[0]
+    assert not (tmp_path / "run2").exists()
