@@ -23,57 +23,39 @@ def test_bad_command_lines_get_one_clear_line(
     assert not out.exists()  # nothing created, nothing destroyed
 
 
+def _eval_on_asset(asset: Path, out: Path) -> int:
+    return main(
+        [
+            "eval",
+            "--task",
+            "OpenLaptop-v1",
+            "--estimator",
+            "oracle",
+            "--asset",
+            str(asset),
+            "--episodes",
+            "1",
+            "--out",
+            str(out),
+            "--quiet",
+            "--workers",
+            "0",
+        ]
+    )
+
+
 def test_user_urdf_through_the_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     import json
 
     from tests.tasks.test_urdf import _write_asset
 
-    good = _write_asset(tmp_path / "notebook")
     out = tmp_path / "run"
-    assert (
-        main(
-            [
-                "eval",
-                "--task",
-                "OpenLaptop-v1",
-                "--estimator",
-                "oracle",
-                "--asset",
-                str(good),
-                "--episodes",
-                "1",
-                "--out",
-                str(out),
-                "--quiet",
-                "--workers",
-                "0",
-            ]
-        )
-        == 0
-    )
+    assert _eval_on_asset(_write_asset(tmp_path / "notebook"), out) == 0
     record = json.loads((out / "episodes.jsonl").read_text())
     assert record["instance"] == "urdf/notebook" and record["failure"] != "estimator_failure"
     broken = _write_asset(tmp_path / "broken", mesh=False)
     capsys.readouterr()
-    assert (
-        main(
-            [
-                "eval",
-                "--task",
-                "OpenLaptop-v1",
-                "--estimator",
-                "oracle",
-                "--asset",
-                str(broken),
-                "--episodes",
-                "1",
-                "--out",
-                str(tmp_path / "run2"),
-                "--quiet",
-            ]
-        )
-        == 2
-    )
+    assert _eval_on_asset(broken, tmp_path / "run2") == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "lid.obj does not exist" in err[0]
     assert not (tmp_path / "run2").exists()
