@@ -9,11 +9,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from dicart.data import TASK_OF
 from dicart.estimator import DICArtEstimator
 from harness.contract import Goal, Observation
 from tasks.points import object_points
-
-TASK_OF = {"drawer": "OpenDrawer-v1", "laptop": "OpenLaptop-v1"}
 
 
 def run(

@@ -133,21 +133,24 @@ def run_episode(
 ) -> dict[str, Any]:
     """Run one seeded episode and return its record (JSON-able); with ``rerun_dir``, also write
     ``<rerun_dir>/<seed>.rrd``."""
-    record = _run_episode(env, estimator, policy, seed, config)
+    record, points = _run_episode(env, estimator, policy, seed, config)
     if rerun_dir is not None:
         from harness.rerun_log import write_episode
 
         rerun_dir.mkdir(parents=True, exist_ok=True)
-        points = np.asarray(record.pop("_points_camera", np.zeros((0, 3))), dtype=np.float64)
-        write_episode(rerun_dir / f"{seed}.rrd", record, points, invert_pose(np.asarray(record["camera_extrinsics"])))
-    record.pop("_points_camera", None)
+        cloud = np.zeros((0, 3)) if points is None else points.astype(np.float64)
+        write_episode(rerun_dir / f"{seed}.rrd", record, cloud, invert_pose(np.asarray(record["camera_extrinsics"])))
     return record
 
 
-def _run_episode(env: Any, estimator: Estimator, policy: Any, seed: int, config: EvalConfig) -> dict[str, Any]:
+def _run_episode(
+    env: Any, estimator: Estimator, policy: Any, seed: int, config: EvalConfig
+) -> tuple[dict[str, Any], np.ndarray | None]:
+    """The episode's record and the observed cloud (camera frame; None if there was none)."""
     from tasks.points import object_points, visible_ratios
 
     t_start = time.perf_counter()
+    points: np.ndarray | None = None
     env.reset(seed=seed)
     base = env.unwrapped
     record: dict[str, Any] = {
@@ -182,8 +185,8 @@ def _run_episode(env: Any, estimator: Estimator, policy: Any, seed: int, config:
         )
     except ContractError as exc:
         record.update(failure="bad_observation", error=str(exc))
-        return _finish(record, base, t_start)
-    record["_points_camera"] = pc.points
+        return _finish(record, base, t_start), points
+    points = pc.points
     estimator.reset(seed)
     if is_privileged(estimator):
         estimator.receive_ground_truth(gt_world.transformed(cap.extrinsics))
@@ -198,7 +201,7 @@ def _run_episode(env: Any, estimator: Estimator, policy: Any, seed: int, config:
     except Exception as exc:  # an estimator's failure is recorded, never fatal
         timing["estimate_s"] = time.perf_counter() - t0
         record.update(failure="estimator_failure", error=f"{type(exc).__name__}: {exc}")
-        return _finish(record, base, t_start)
+        return _finish(record, base, t_start), points
     timing["estimate_s"] = time.perf_counter() - t0
     record["estimate"] = est_world.to_dict()
     record["errors"] = articulation_errors(est_world, gt_world)
@@ -212,7 +215,7 @@ def _run_episode(env: Any, estimator: Estimator, policy: Any, seed: int, config:
     except PolicyError as exc:
         timing["policy_s"] = time.perf_counter() - t0
         record.update(failure="no_ik_solution", error=str(exc))
-        return _finish(record, base, t_start)
+        return _finish(record, base, t_start), points
     timing["policy_s"] = time.perf_counter() - t0
     record["plan"] = {
         "strategy": plan.strategy,
@@ -221,7 +224,7 @@ def _run_episode(env: Any, estimator: Estimator, policy: Any, seed: int, config:
         "waypoints": plan.waypoints().tolist(),
     }
     record["failure"] = _execute(env, base, plan, timing, record)
-    return _finish(record, base, t_start)
+    return _finish(record, base, t_start), points
 
 
 def _execute(env: Any, base: Any, plan: Any, timing: dict[str, float], record: dict[str, Any]) -> str | None:

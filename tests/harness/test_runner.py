@@ -105,7 +105,7 @@ def test_bad_run_inputs_fail_clearly(tmp_path: Path) -> None:
     blocker.write_text("")
     with pytest.raises(RunError, match="cannot write"):
         run_eval(EvalConfig("OpenDrawer-v1", "oracle", episodes=1), blocker / "sub")
-    assert np.isfinite(len(episode_seeds(0, 5)))
+    assert episode_seeds(0, 5) == episode_seeds(0, 8)[:5]  # prefix-stable: a longer run extends a shorter one
 
 
 def test_a_killed_run_resumes_without_losing_or_duplicating(tmp_path: Path) -> None:
