@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import time
 from pathlib import Path
 from typing import Any
@@ -27,6 +28,10 @@ def mean_rotation(rotations: np.ndarray) -> np.ndarray:
     u, _, vt = np.linalg.svd(rotations.sum(axis=0))
     d = np.sign(np.linalg.det(u @ vt))
     return u @ np.diag([1.0, 1.0, d]) @ vt
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 class DICArtEstimator(Estimator):
@@ -58,6 +63,9 @@ class DICArtEstimator(Estimator):
             raise EstimatorError("dicart: steps and hypotheses must be >= 1")
         self.checkpoint, self.steps, self.hypotheses = checkpoint, int(steps), int(hypotheses)
         self.reverse, self.coupling, self.seed = reverse, coupling, int(seed)
+        paths = [Path(checkpoint)] if checkpoint else sorted(CHECKPOINT_DIR.glob("*.pt"))
+        # provenance: which weights produced a run's estimates
+        self.checkpoint_sha256 = ",".join(f"{p.name}={_sha256(p)[:16]}" for p in paths if p.is_file())
         self._models: dict[str, Any] = {}
         self._gen = torch.Generator().manual_seed(self.seed)
 
@@ -107,7 +115,10 @@ class DICArtEstimator(Estimator):
         poses = [make_pose(mean_rotation(rot[:, p]), trans[:, p].mean(axis=0) + centroid) for p in range(len(names))]
         joints, parts = [], [Part(names[0], poses[0], kin["extents"][0])]
         for j, child in enumerate(names[1:]):
-            u = kin["axis"][j] / np.linalg.norm(kin["axis"][j])
+            u = kin["axis"][j]
+            if net.config.axis_frame == "parent":  # the head predicts the direction in the parent's frame
+                u = poses[0][:3, :3] @ u
+            u = u / np.linalg.norm(u)
             q = kin["pivot"][j] + centroid
             if kind == "revolute":
                 b = kin["motion"][j] - (kin["motion"][j] @ u) * u

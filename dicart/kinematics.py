@@ -47,7 +47,12 @@ def head_targets(
     state: float,
     centroid: np.ndarray,
 ) -> dict[str, np.ndarray]:
-    """Targets of the kinematic heads for one joint (camera frame; ``centroid`` is the cloud's)."""
+    """Targets of the kinematic heads for one joint; ``centroid`` is the cloud's.
+
+    The axis direction is expressed in the parent's frame (``axis``: ``R_parent^T u``), so the
+    estimated direction inherits the precision of the parent's diffused rotation; the pivot, the
+    motion axis and the inputs are in the camera frame.
+    """
     qc = q - centroid
     foot = qc - (qc @ u) * u  # the axis point nearest the centroid
     r_p = t_parent[:3, :3]
@@ -67,7 +72,7 @@ def head_targets(
         b = u.copy()
         rest_dir = u_p.copy()
     return {
-        "axis": u,
+        "axis": u_p,
         "pivot": foot,
         "motion": b,
         "rest_dir": rest_dir,

@@ -26,6 +26,7 @@ class NetConfig:
     point_width: int = 128  # per-point feature width
     dropout: float = 0.0
     memory_points: int = 128  # point features the tokens cross-attend to (points arrive shuffled)
+    axis_frame: str = "parent"  # frame of the axis head: "parent" (this version) or "camera" (older checkpoints)
 
     @property
     def n_tokens(self) -> int:
@@ -62,9 +63,10 @@ def timestep_embedding(t: torch.Tensor, dim: int, steps: int) -> torch.Tensor:
 class DICArtNet(nn.Module):
     """x0 logits for every pose token from (x_t, t, points), plus the kinematic heads.
 
-    Heads (camera frame, point-cloud-centroid origin, metres):
-        ``axis`` (J, 3) joint directions u; ``pivot`` (J, 3) the axis point nearest the
-        centroid; ``motion`` (J, 3) motion axis b, orthogonalised against u; ``rest_dir`` (J, 3)
+    Heads (camera frame, point-cloud-centroid origin, metres, unless said otherwise):
+        ``axis`` (J, 3) joint directions u in the parent's frame; ``pivot`` (J, 3) the axis point
+        nearest the centroid; ``motion`` (J, 3) motion axis b (the estimator orthogonalises it
+        against u once u is in the camera frame); ``rest_dir`` (J, 3)
         the rest direction of b in the parent's canonical frame; ``rest_offset`` (J, 3) the
         child's closed-state box centre in the parent frame; ``slide`` (J,) prismatic state;
         ``extents`` (P, 3) box half-sizes.
@@ -113,12 +115,10 @@ class DICArtNet(nn.Module):
         j, p = c.n_joints, c.n_parts
         raw = self.kin_head(g)  # (B, J*16 + P*3)
         jr = raw[:, : j * 16].reshape(-1, j, 16)  # (B, J, 16)
-        axis = nn.functional.normalize(jr[..., 0:3], dim=-1)
-        motion = jr[..., 6:9] - (jr[..., 6:9] * axis).sum(-1, keepdim=True) * axis  # orthogonal to u
         return {
-            "axis": axis,
+            "axis": nn.functional.normalize(jr[..., 0:3], dim=-1),
             "pivot": jr[..., 3:6],
-            "motion": nn.functional.normalize(motion, dim=-1),
+            "motion": nn.functional.normalize(jr[..., 6:9], dim=-1),
             "rest_dir": nn.functional.normalize(jr[..., 9:12], dim=-1),
             "rest_offset": jr[..., 12:15],
             "slide": jr[..., 15],

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import time
 from pathlib import Path
 from typing import Any
@@ -36,12 +37,29 @@ class CheckpointError(ValueError):
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
     """A training run (paper: lr 1e-3, batch 96, 200 epochs, T = 100, K = 360; the defaults
-    here are cut to fit two CPU cores in a few hours)."""
+    here are cut to fit two CPU cores in a few hours).
+
+    The learning rate follows a cosine from ``lr`` to ``lr_min`` over ``epochs`` (per batch), so
+    the schedule, and with it the checkpoint, is a function of this config. ``samples`` keeps
+    the first N training samples (0: all of them).
+
+    ``aug_deg``: every training sample is turned about its centroid by a fresh random rotation
+    of up to this angle (random axis), points and targets alike. The tasks place the camera
+    relative to the object, so camera-frame rotations span only a few degrees (a constant
+    predictor is 2.5 deg off on drawers); without the augmentation the network can sit near the
+    mean rotation instead of reading it from the geometry.
+
+    Every random draw of epoch ``e`` is seeded by ``(seed, e)``, so a resumed run draws what
+    the uninterrupted one would have.
+    """
 
     category: str
-    epochs: int = 30
+    epochs: int = 60
     batch: int = 64
     lr: float = 1e-3
+    lr_min: float = 1e-5
+    samples: int = 0
+    aug_deg: float = 15.0
     steps: int = 100
     bins: int = 360
     trans_range: float = 0.5
@@ -79,28 +97,58 @@ def prepare(data: dict[str, np.ndarray], category: str, tok: PoseTokenizer) -> d
         for k in keys:
             heads[k].append(np.stack([p[k] for p in per]))
     out = {
+        "rot": torch.tensor(poses[:, :, :3, :3]),
+        "trans": torch.tensor(trans),
         "points": torch.tensor(pts - centroid[:, None], dtype=torch.float32),
         "tokens": torch.tensor(tokens),
         "extents": torch.tensor(data["extents"], dtype=torch.float32),
+        "axis_cam": torch.tensor(data["axes"], dtype=torch.float32),
     }
     out.update({k: torch.tensor(np.asarray(v), dtype=torch.float32) for k, v in heads.items()})
     return out
 
 
-def _cos(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    return (1 - (a * b).sum(-1)).mean()
+def augment(
+    batch: dict[str, torch.Tensor], tok: PoseTokenizer, max_deg: float, rng: np.random.Generator
+) -> dict[str, torch.Tensor]:
+    """The batch turned, sample by sample, about its centroid by a random rotation of up to
+    ``max_deg`` degrees: points, part poses (re-tokenised) and the camera-frame head targets
+    (pivot, motion axis, camera-frame joint axis); targets in the parent's frame stay as they are."""
+    from scipy.spatial.transform import Rotation
+
+    n = len(batch["points"])
+    axis = rng.normal(size=(n, 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    angle = np.deg2rad(max_deg) * rng.random(n)
+    r = torch.tensor(Rotation.from_rotvec(axis * angle[:, None]).as_matrix())  # (B, 3, 3) float64
+    rf = r.float()
+    out = dict(batch)
+    out["points"] = torch.einsum("bij,bnj->bni", rf, batch["points"])
+    for key in ("pivot", "motion", "axis_cam"):
+        out[key] = torch.einsum("bij,bkj->bki", rf, batch[key])
+    rot = torch.einsum("bij,bpjk->bpik", r, batch["rot"])
+    trans = torch.einsum("bij,bpj->bpi", r, batch["trans"])
+    out["rot"], out["trans"] = rot, trans
+    out["tokens"] = torch.tensor(tok.encode(rot.numpy(), trans.numpy()))
+    return out
+
+
+def _dir(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """L1 distance of unit vectors: linear in the angle near the optimum (1 - cos is quadratic
+    there, and its vanishing gradient left directions at a few degrees)."""
+    return (a - b).abs().sum(-1).mean()
 
 
 def kin_loss(pred: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], kind: str) -> torch.Tensor:
     """Regression loss of the kinematic heads."""
     loss = (
-        _cos(pred["axis"], batch["axis"])
+        _dir(pred["axis"], batch["axis"])
         + F.l1_loss(pred["pivot"], batch["pivot"])
         + F.l1_loss(pred["rest_offset"], batch["rest_offset"])
     )
     loss = loss + F.l1_loss(pred["extents"], batch["extents"])
     if kind == "revolute":
-        loss = loss + _cos(pred["motion"], batch["motion"]) + _cos(pred["rest_dir"], batch["rest_dir"])
+        loss = loss + _dir(pred["motion"], batch["motion"]) + _dir(pred["rest_dir"], batch["rest_dir"])
     else:
         loss = loss + F.l1_loss(pred["slide"], batch["slide"])
     return loss
@@ -126,7 +174,7 @@ def load_checkpoint(path: Path) -> tuple[DICArtNet, TrainConfig, dict[str, Any]]
         blob = torch.load(path, map_location="cpu", weights_only=True)
         cfg = json.loads(blob["config"])
         train = TrainConfig(**cfg["train"])
-        net = DICArtNet(NetConfig(**cfg["net"]), train.steps)
+        net = DICArtNet(NetConfig(**({"axis_frame": "camera"} | cfg["net"])), train.steps)  # older: camera frame
         net.load_state_dict(blob["state_dict"])
     except CheckpointError:
         raise
@@ -139,8 +187,9 @@ def load_checkpoint(path: Path) -> tuple[DICArtNet, TrainConfig, dict[str, Any]]
 def validate(
     net: DICArtNet, diffusion: DiscreteDiffusion, tok: PoseTokenizer, val: dict[str, torch.Tensor], config: TrainConfig
 ) -> dict[str, float]:
-    """Median rotation (deg) and translation (m) errors per part on validation samples (bin-centre decoding, flow reverse)."""
-    from harness.metrics import rotation_error_deg
+    """Median rotation (deg) and translation (m) errors per part and axis errors (deg) per joint
+    on validation samples (refined decoding, flow reverse; axes through the decoded parent rotation)."""
+    from harness.metrics import axis_angle_error_deg, rotation_error_deg
 
     net.eval()
     n = min(config.val_samples, len(val["points"]))
@@ -157,8 +206,29 @@ def validate(
             np.median([rotation_error_deg(a, b) for a, b in zip(rot[:, p], rot_gt[:, p], strict=True)])
         )
         out[f"trans_m_{p}"] = float(np.median(np.linalg.norm(trans[:, p] - trans_gt[:, p], axis=-1)))
+    axes = np.einsum("nij,nkj->nki", rot[:, 0], net.kinematics(g)["axis"].numpy())  # (n, J, 3) camera frame
+    for j in range(net.config.n_joints):
+        out[f"axis_deg_{j}"] = float(
+            np.median(
+                [axis_angle_error_deg(a, b) for a, b in zip(axes[:, j], val["axis_cam"][:n, j].numpy(), strict=True)]
+            )
+        )
     net.train()
     return out
+
+
+def _trim_log(path: Path, start: int) -> None:
+    """Keep the log entries of the epochs the checkpoint holds (a kill may fall between the two)."""
+    if path.exists():
+        lines = [ln for ln in path.read_text().splitlines() if ln.strip()]
+        kept = []
+        for ln in lines:
+            try:
+                if json.loads(ln)["epoch"] < start:
+                    kept.append(ln)
+            except (ValueError, KeyError):
+                continue
+        path.write_text("".join(ln + "\n" for ln in kept))
 
 
 def train(config: TrainConfig, train_dir: Path, val_dir: Path, out: Path, log: Any = print) -> Path:
@@ -167,7 +237,16 @@ def train(config: TrainConfig, train_dir: Path, val_dir: Path, out: Path, log: A
     out.mkdir(parents=True, exist_ok=True)
     tok = PoseTokenizer(config.bins, config.trans_range)
     diffusion = DiscreteDiffusion(config.bins, config.steps, config.uniform_mix)
-    data = prepare(load_dataset(train_dir), config.category, tok)
+    raw = load_dataset(train_dir)
+    if config.samples:
+        if len(raw["points"]) < config.samples:
+            raise CheckpointError(
+                f"{train_dir} holds {len(raw['points'])} samples, the config asks for {config.samples}"
+            )
+        raw = {k: v[: config.samples] for k, v in raw.items()}
+    data = prepare(raw, config.category, tok)
+    meta = Path(train_dir) / "dataset.json"
+    data_meta = json.loads(meta.read_text()) if meta.exists() else None
     val = prepare(load_dataset(val_dir), config.category, tok)
     net = DICArtNet(NetConfig(bins=config.bins, n_parts=N_PARTS[config.category]), config.steps)
     opt = torch.optim.Adam(net.parameters(), lr=config.lr)
@@ -175,23 +254,31 @@ def train(config: TrainConfig, train_dir: Path, val_dir: Path, out: Path, log: A
     last = out / "last.pt"
     if last.exists():
         net, saved, blob = load_checkpoint(last)
-        if dataclasses.asdict(saved) | {"epochs": 0} != dataclasses.asdict(config) | {"epochs": 0}:
+        if saved != config:  # the schedule depends on every field, epochs included
             raise CheckpointError(f"{last} was trained with another configuration: {saved}")
         opt = torch.optim.Adam(net.parameters(), lr=config.lr)
         opt.load_state_dict(blob["optimizer"])
         start = int(blob["epoch"]) + 1
+        _trim_log(out / "log.jsonl", start)
         log(f"resuming from epoch {start}")
     kind = JOINT_KIND[config.category]
     n = len(data["points"])
-    gen = torch.Generator().manual_seed(config.seed)
+    batches_per_epoch = max(n // config.batch, 1)
     for epoch in range(start, config.epochs):
         t0 = time.time()
+        gen = torch.Generator().manual_seed(config.seed * 1_000_003 + epoch)
+        aug_rng = np.random.default_rng([config.seed, epoch])
         perm = torch.randperm(n, generator=torch.Generator().manual_seed(config.seed * 1000 + epoch))
         totals = np.zeros(2)
         batches = 0
         for i in range(0, n - config.batch + 1, config.batch):
             idx = perm[i : i + config.batch]
+            progress = (epoch + batches / batches_per_epoch) / config.epochs
+            for group in opt.param_groups:
+                group["lr"] = config.lr_min + 0.5 * (config.lr - config.lr_min) * (1 + math.cos(math.pi * progress))
             b = {k: v[idx] for k, v in data.items()}
+            if config.aug_deg > 0:
+                b = augment(b, tok, config.aug_deg, aug_rng)
             t = torch.randint(1, config.steps + 1, (len(idx),), generator=gen)
             xt = diffusion.q_sample(b["tokens"], t, gen)
             memory, g = net.encode(b["points"])
@@ -212,9 +299,10 @@ def train(config: TrainConfig, train_dir: Path, val_dir: Path, out: Path, log: A
             "seconds": time.time() - t0,
             **metrics,
         }
+        record = {"data": json.dumps({"dataset": data_meta, "samples": n})}
+        save_checkpoint(last, net, config, {"optimizer": opt.state_dict(), "epoch": torch.tensor(epoch), **record})
+        save_checkpoint(out / "model.pt", net, config, record)
         with (out / "log.jsonl").open("a") as fh:
             fh.write(json.dumps(entry) + "\n")
         log(json.dumps(entry))
-        save_checkpoint(last, net, config, {"optimizer": opt.state_dict(), "epoch": torch.tensor(epoch)})
-        save_checkpoint(out / "model.pt", net, config)
     return out / "model.pt"

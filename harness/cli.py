@@ -147,7 +147,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from dicart.train import TrainConfig, train
 
     torch.set_num_threads(args.threads)
-    config = TrainConfig(args.category, epochs=args.epochs, batch=args.batch, seed=args.seed)
+    config = TrainConfig(args.category, epochs=args.epochs, batch=args.batch, seed=args.seed, samples=args.samples)
     path = train(config, Path(args.data), Path(args.val), Path(args.out))
     print(f"wrote {path}")
     return 0
@@ -159,10 +159,34 @@ def _cmd_bench_dicart(args: argparse.Namespace) -> int:
     from dicart import bench
 
     torch.set_num_threads(args.threads)
-    r = bench.run(args.category, args.steps, args.hypotheses, args.repeats, args.checkpoint)
+    r = bench.run(args.category, args.steps, args.hypotheses, args.repeats, args.checkpoint, args.episodes)
     print(
         f"dicart {r['category']}: {r['steps']} reverse steps, {r['hypotheses']} hypothesis(es): median {r['median_s']:.3f} s (min {r['min_s']:.3f}, max {r['max_s']:.3f}) over {r['repeats']} estimates"
     )
+    if r["episodes"]:
+        print(
+            f"closed loop: median episode {r['median_episode_s']:.3f} s, estimate share {r['median_share']:.1%} (median over {r['episodes']} episodes)"
+        )
+    if args.json:
+        Path(args.json).write_text(json.dumps(r, indent=2))
+    return 0
+
+
+def _cmd_accuracy(args: argparse.Namespace) -> int:
+    from dicart.paper import compare_to_paper, to_markdown
+    from harness.results import load_run
+
+    out = []
+    for d in args.runs:
+        run = load_run(d)
+        rows = compare_to_paper(run.summary)
+        if not rows:
+            print(f"{d}: the paper has no numbers for {run.summary['task']}", file=sys.stderr)
+            continue
+        print(to_markdown(run.summary, rows) + "\n")
+        out.append({"run": str(d), "task": run.summary["task"], "estimator": run.summary["estimator"], "rows": rows})
+    if args.json:
+        Path(args.json).write_text(json.dumps(out, indent=2))
     return 0
 
 
@@ -232,7 +256,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--category", required=True, choices=["drawer", "laptop"])
     p.add_argument("--data", required=True, help="gen-data directory of the train split")
     p.add_argument("--val", required=True, help="gen-data directory of the val split")
-    p.add_argument("--epochs", type=int, default=30)
+    p.add_argument("--epochs", type=int, default=60, help="also the length of the cosine learning-rate schedule")
+    p.add_argument("--samples", type=int, default=0, help="train on the first N samples (0: all)")
     p.add_argument("--batch", type=int, default=64)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=2)
@@ -245,7 +270,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--repeats", type=int, default=20)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--checkpoint", default=None)
+    p.add_argument("--episodes", type=int, default=10, help="closed-loop episodes for the share of episode time")
+    p.add_argument("--json", default=None, help="also write the numbers to this file")
     p.set_defaults(func=_cmd_bench_dicart)
+    p = sub.add_parser("accuracy", help="a DICArt run's mean and median errors beside the paper's ArtImage numbers")
+    p.add_argument("runs", nargs="+", help="apeloop eval output directories")
+    p.add_argument("--json", default=None, help="also write the rows to this file")
+    p.set_defaults(func=_cmd_accuracy)
     p = sub.add_parser("bench-tasks", help="reset+render time and control steps/s beside ManiSkill's PushCube-v1")
     p.add_argument("--resets", type=int, default=5)
     p.add_argument("--steps", type=int, default=200)

@@ -18,8 +18,10 @@ def test_coupling_inverts_the_head_targets_for_both_joint_types() -> None:
             t_child = couple(t_parent, kind, u, q, state, rest)
             tg = head_targets(t_parent, t_child, kind, u, q, state, centroid=np.zeros(3))
             np.testing.assert_allclose(tg["rest_offset"], rest, atol=1e-9)
+            np.testing.assert_allclose(tg["axis"], u_p, atol=1e-9)  # the axis target lives in the parent frame
+            u_cam = t_parent[:3, :3] @ tg["axis"]
             np.testing.assert_allclose(
-                couple(t_parent, kind, tg["axis"], tg["pivot"], state, tg["rest_offset"]), t_child, atol=1e-9
+                couple(t_parent, kind, u_cam, tg["pivot"], state, tg["rest_offset"]), t_child, atol=1e-9
             )
             if kind == "revolute":  # the state is recovered, sign included, from b against its rest direction
                 theta = signed_angle(t_parent[:3, :3] @ tg["rest_dir"], tg["motion"], u)

@@ -1,3 +1,4 @@
+import json
 from pathlib import Path
 
 import pytest
@@ -10,18 +11,20 @@ from dicart.train import CheckpointError, TrainConfig, load_checkpoint, train
 def test_training_runs_resumes_and_checkpoints_load_safely(tmp_path: Path) -> None:
     data = tmp_path / "data"
     generate(GenConfig("laptop", "val", samples=8, shard_size=8, n_points=128), data, workers=1)
-    config = TrainConfig("laptop", epochs=1, batch=4, val_samples=4, val_reverse_steps=3)
+    config = TrainConfig("laptop", epochs=2, batch=4, val_samples=4, val_reverse_steps=3)
     out = tmp_path / "run"
-    model = train(config, data, data, out, log=lambda _: None)
+
+    def killed(message: str) -> None:
+        raise KeyboardInterrupt  # a kill right after the first epoch was saved
+
+    with pytest.raises(KeyboardInterrupt):
+        train(config, data, data, out, log=killed)
     assert (out / "log.jsonl").read_text().count("\n") == 1
-    train(
-        TrainConfig("laptop", epochs=2, batch=4, val_samples=4, val_reverse_steps=3),
-        data,
-        data,
-        out,
-        log=lambda _: None,
-    )
-    assert (out / "log.jsonl").read_text().count("\n") == 2  # resumed at epoch 1, epoch 0 not redone
+    messages: list[str] = []
+    model = train(config, data, data, out, log=messages.append)
+    assert messages[0] == "resuming from epoch 1"
+    epochs = [json.loads(line)["epoch"] for line in (out / "log.jsonl").read_text().splitlines()]
+    assert epochs == [0, 1]  # resumed at epoch 1, epoch 0 not redone
     net, cfg, _ = load_checkpoint(model)
     assert cfg.category == "laptop" and net.config.n_parts == 2
     bad = tmp_path / "bad.pt"
@@ -42,7 +45,7 @@ def test_training_runs_resumes_and_checkpoints_load_safely(tmp_path: Path) -> No
         )
 
 
-def test_estimator_is_kinematically_consistent_with_coupling(tmp_path: Path) -> None:
+def test_estimator_is_kinematically_consistent_with_coupling(tiny_laptop_model: Path) -> None:
     import numpy as np
 
     from dicart.estimator import DICArtEstimator, mean_rotation
@@ -50,15 +53,7 @@ def test_estimator_is_kinematically_consistent_with_coupling(tmp_path: Path) -> 
     from harness.estimator import EstimatorError, make_estimator
     from harness.geometry import axis_angle_matrix
 
-    data = tmp_path / "data"
-    generate(GenConfig("laptop", "val", samples=4, shard_size=4, n_points=128), data, workers=1)
-    model = train(
-        TrainConfig("laptop", epochs=1, batch=4, val_samples=2, val_reverse_steps=2),
-        data,
-        data,
-        tmp_path / "run",
-        log=lambda _: None,
-    )
+    model = tiny_laptop_model
     rng = np.random.default_rng(0)
     obs = Observation(
         np.ones((4, 4), np.float32),
@@ -91,3 +86,41 @@ def test_estimator_is_kinematically_consistent_with_coupling(tmp_path: Path) -> 
         )
     with pytest.raises(EstimatorError, match="reverse must be"):
         DICArtEstimator(reverse="sideways")
+
+
+def test_augmentation_turns_points_and_targets_together(tiny_laptop_data: Path) -> None:
+    import numpy as np
+
+    from dicart.data import load_dataset
+    from dicart.kinematics import couple
+    from dicart.tokenizer import PoseTokenizer
+    from dicart.train import augment, prepare
+    from harness.geometry import make_pose
+    from harness.metrics import rotation_error_deg
+
+    tok = PoseTokenizer()
+    raw = load_dataset(tiny_laptop_data)
+    before = prepare(raw, "laptop", tok)
+    after = augment(before, tok, 15.0, np.random.default_rng(0))
+    for i in range(len(raw["points"])):
+        turn = rotation_error_deg(after["rot"][i, 0].numpy(), before["rot"][i, 0].numpy())
+        assert 0 < turn <= 15.0 + 1e-6
+        # the turned targets still describe the turned object: coupling rebuilds the lid exactly
+        t_base = make_pose(after["rot"][i, 0].numpy(), after["trans"][i, 0].numpy())
+        u = after["rot"][i, 0].numpy() @ after["axis"][i, 0].numpy().astype(np.float64)
+        np.testing.assert_allclose(u, after["axis_cam"][i, 0].numpy(), atol=1e-5)
+        lid = couple(
+            t_base,
+            "revolute",
+            u,
+            after["pivot"][i, 0].numpy().astype(np.float64),
+            float(raw["states"][i, 0]),
+            after["rest_offset"][i, 0].numpy().astype(np.float64),
+        )
+        np.testing.assert_allclose(lid[:3, :3], after["rot"][i, 1].numpy(), atol=1e-5)
+        np.testing.assert_allclose(lid[:3, 3], after["trans"][i, 1].numpy(), atol=1e-5)
+        # points turned about the centroid (which stays at the origin), tokens re-encoded
+        np.testing.assert_allclose(after["points"][i].numpy().mean(0), 0.0, atol=1e-6)
+        rot, trans = tok.decode(after["tokens"][i].numpy())
+        assert rotation_error_deg(rot[0], after["rot"][i, 0].numpy()) < 1.0
+        assert np.abs(trans - after["trans"][i].numpy()).max() < tok.trans_range / tok.bins

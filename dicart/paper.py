@@ -1,0 +1,76 @@
+"""The DICArt paper's ArtImage results (mean per part) and a run's errors set beside them.
+
+``apeloop accuracy RUN_DIR...`` prints, for every run of a category the paper covers, the mean
+and median errors per part and joint next to the paper's means, and whether each one is at least
+as good. The numbers below are the paper's (ArtImage, mean over the test set); parts and joints
+are matched in the project's order (drawer: body, then drawers 0-2; laptop: base, lid).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+PAPER_ARTIMAGE: dict[str, dict[str, list[float]]] = {
+    "drawer": {
+        "rotation_deg": [1.7, 1.7, 1.7, 1.7],
+        "translation_m": [0.041, 0.085, 0.091, 0.071],
+        "axis_deg": [1.4, 1.8, 1.9],
+    },
+    "laptop": {
+        "rotation_deg": [3.2, 3.9],
+        "translation_m": [0.045, 0.040],
+        "axis_deg": [0.8],
+        "axis_distance_m": [0.04],
+    },
+}
+CATEGORY_OF_TASK = {"OpenDrawer-v1": "drawer", "OpenLaptop-v1": "laptop"}
+
+
+def _row(name: str, kind: str, stats: dict[str, Any], paper: float) -> dict[str, Any]:
+    mean, median = stats["mean"], stats["median"]
+    return {
+        "item": name,
+        "error": kind,
+        "mean": mean,
+        "median": median,
+        "failed": stats["failed"],
+        "paper_mean": paper,
+        "meets": mean is not None and stats["failed"] == 0 and mean <= paper,
+    }
+
+
+def compare_to_paper(summary: dict[str, Any]) -> list[dict[str, Any]]:
+    """Rows (part or joint, error kind, mean, median, paper mean, meets) for one run's summary;
+    empty when the paper has no numbers for the run's category."""
+    category = CATEGORY_OF_TASK.get(summary["task"])
+    if category is None:
+        return []
+    paper = PAPER_ARTIMAGE[category]
+    rows = []
+    for i, (part, v) in enumerate(summary["per_part"].items()):
+        rows.append(_row(part, "rotation (deg)", v["rotation_error_deg"], paper["rotation_deg"][i]))
+        rows.append(_row(part, "translation (m)", v["translation_error_m"], paper["translation_m"][i]))
+    for i, (joint, v) in enumerate(summary["per_joint"].items()):
+        rows.append(_row(joint, "axis angle (deg)", v["axis_angle_error_deg"], paper["axis_deg"][i]))
+        if "axis_distance_m" in paper:
+            rows.append(_row(joint, "axis distance (m)", v["axis_distance_error_m"], paper["axis_distance_m"][i]))
+    return rows
+
+
+def to_markdown(summary: dict[str, Any], rows: list[dict[str, Any]]) -> str:
+    """One run's rows as a markdown table."""
+
+    def f(x: float | None) -> str:
+        return "inf" if x is None else f"{x:.4g}"
+
+    lines = [
+        f"### {summary['task']} · {summary['estimator']} ({summary['episodes']} episodes)",
+        "",
+        "| part / joint | error | mean | median | failed | paper (ArtImage mean) | at least as good |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    lines += [
+        f"| {r['item']} | {r['error']} | {f(r['mean'])} | {f(r['median'])} | {r['failed']} | {r['paper_mean']} | {'yes' if r['meets'] else 'no'} |"
+        for r in rows
+    ]
+    return "\n".join(lines)
