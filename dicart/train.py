@@ -59,7 +59,7 @@ class TrainConfig:
     lr: float = 1e-3
     lr_min: float = 1e-5
     samples: int = 0
-    aug_deg: float = 15.0
+    aug_deg: float = 10.0
     steps: int = 100
     bins: int = 360
     trans_range: float = 0.5
@@ -134,9 +134,11 @@ def augment(
 
 
 def _dir(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """L1 distance of unit vectors: linear in the angle near the optimum (1 - cos is quadratic
-    there, and its vanishing gradient left directions at a few degrees)."""
-    return (a - b).abs().sum(-1).mean()
+    """Euclidean distance of unit vectors, 2 sin(angle / 2): linear in the angle near the optimum
+    (1 - cos is quadratic there, and its vanishing gradient left directions at a few degrees) and
+    monotone in it, so it has no local minimum on the sphere but the target (an L1 distance has
+    them, the antipode of an axis-aligned target among them)."""
+    return (a - b).norm(dim=-1).mean()
 
 
 def kin_loss(pred: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], kind: str) -> torch.Tensor:

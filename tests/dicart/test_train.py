@@ -124,3 +124,17 @@ def test_augmentation_turns_points_and_targets_together(tiny_laptop_data: Path) 
         rot, trans = tok.decode(after["tokens"][i].numpy())
         assert rotation_error_deg(rot[0], after["rot"][i, 0].numpy()) < 1.0
         assert np.abs(trans - after["trans"][i].numpy()).max() < tok.trans_range / tok.bins
+
+
+def test_direction_loss_leads_away_from_the_antipode_of_an_axis_aligned_target() -> None:
+    from dicart.train import _dir
+
+    target = torch.tensor([[1.0, 0.0, 0.0]])
+    raw = torch.tensor([[-1.0, 0.05, 0.0]], requires_grad=True)
+    opt = torch.optim.Adam([raw], lr=0.02)
+    for _ in range(300):
+        loss = _dir(torch.nn.functional.normalize(raw, dim=-1), target)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert float(loss) < 0.02  # an L1 distance stays at the antipode (a local minimum on the sphere)
