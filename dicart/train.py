@@ -1,8 +1,8 @@
 """Training DICArt (``apeloop train``): a model-agnostic loop over the generated dataset.
 
-Every epoch logs the losses and validation errors to ``OUT/log.jsonl``, saves
-``OUT/last.pt`` (model, optimiser, epoch, config; resumed automatically after a kill) and
-``OUT/model.pt`` (weights and config only: the file the estimator loads). Checkpoints hold
+Every epoch saves ``OUT/last.pt`` (model, optimiser, epoch, config; resumed automatically after
+a kill) and ``OUT/model.pt`` (weights and config only: the file the estimator loads), then logs
+the losses and validation errors to ``OUT/log.jsonl``, plotted in ``OUT/curves.png``. Checkpoints hold
 tensors and JSON text only and are read with ``torch.load(weights_only=True)``.
 """
 
@@ -219,6 +219,34 @@ def validate(
     return out
 
 
+def plot_curves(out: Path) -> Path:
+    """``OUT/curves.png``: losses and validation errors per epoch, from ``OUT/log.jsonl``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    log = [json.loads(ln) for ln in (out / "log.jsonl").read_text().splitlines() if ln.strip()]
+    epochs = [e["epoch"] for e in log]
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    for key in ("token_loss", "kin_loss"):
+        axes[0].plot(epochs, [e[key] for e in log], label=key)
+    for prefix, ax, unit in (("rot_deg_", axes[1], "deg"), ("axis_deg_", axes[1], "deg"), ("trans_m_", axes[2], "m")):
+        for key in sorted(k for k in log[-1] if k.startswith(prefix)):
+            ax.plot(epochs, [e.get(key, np.nan) for e in log], label=key)
+        ax.set_ylabel(f"validation median ({unit})")
+    axes[1].set_yscale("log")
+    axes[2].set_yscale("log")
+    for ax in axes:
+        ax.set_xlabel("epoch")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = out / "curves.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
 def _trim_log(path: Path, start: int) -> None:
     """Keep the log entries of the epochs the checkpoint holds (a kill may fall between the two)."""
     if path.exists():
@@ -306,5 +334,6 @@ def train(config: TrainConfig, train_dir: Path, val_dir: Path, out: Path, log: A
         save_checkpoint(out / "model.pt", net, config, record)
         with (out / "log.jsonl").open("a") as fh:
             fh.write(json.dumps(entry) + "\n")
+        plot_curves(out)
         log(json.dumps(entry))
     return out / "model.pt"

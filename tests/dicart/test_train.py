@@ -25,6 +25,7 @@ def test_training_runs_resumes_and_checkpoints_load_safely(tmp_path: Path) -> No
     assert messages[0] == "resuming from epoch 1"
     epochs = [json.loads(line)["epoch"] for line in (out / "log.jsonl").read_text().splitlines()]
     assert epochs == [0, 1]  # resumed at epoch 1, epoch 0 not redone
+    assert (out / "curves.png").stat().st_size > 0
     net, cfg, _ = load_checkpoint(model)
     assert cfg.category == "laptop" and net.config.n_parts == 2
     bad = tmp_path / "bad.pt"
