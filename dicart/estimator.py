@@ -12,6 +12,7 @@ import torch
 
 from dicart.diffusion import DiscreteDiffusion
 from dicart.kinematics import couple, signed_angle
+from dicart.network import point_normals
 from dicart.tokenizer import PoseTokenizer
 from dicart.train import JOINT_KIND, CheckpointError, load_checkpoint
 from harness.builtin_estimators import DEFAULT_LAYOUT
@@ -99,7 +100,8 @@ class DICArtEstimator(Estimator):
             raise EstimatorError("dicart: empty point cloud")
         centroid = pts.mean(axis=0)
         x = torch.tensor(pts - centroid, dtype=torch.float32)[None].expand(self.hypotheses, -1, -1)  # (H, N, 3)
-        memory, g = net.encode(x)
+        normals = point_normals(torch.tensor(pts, dtype=torch.float32)[None]) if net.config.normals else None
+        memory, g = net.encode(x, None if normals is None else normals.expand(self.hypotheses, -1, -1))
         _, probs = diffusion.sample(
             lambda xt, t: net.denoise(xt, t, memory, g),
             self.hypotheses,

@@ -22,7 +22,7 @@ import torch.nn.functional as F
 from dicart.data import load_dataset
 from dicart.diffusion import DiscreteDiffusion
 from dicart.kinematics import head_targets
-from dicart.network import DICArtNet, NetConfig
+from dicart.network import DICArtNet, NetConfig, point_normals
 from dicart.tokenizer import PoseTokenizer
 from harness.contract import JointType
 
@@ -60,6 +60,7 @@ class TrainConfig:
     lr_min: float = 1e-5
     samples: int = 0
     aug_deg: float = 10.0
+    normals: bool = True
     steps: int = 100
     bins: int = 360
     trans_range: float = 0.5
@@ -97,6 +98,7 @@ def prepare(data: dict[str, np.ndarray], category: str, tok: PoseTokenizer) -> d
         for k in keys:
             heads[k].append(np.stack([p[k] for p in per]))
     out = {
+        "normals": point_normals(torch.tensor(pts, dtype=torch.float32)),
         "rot": torch.tensor(poses[:, :, :3, :3]),
         "trans": torch.tensor(trans),
         "points": torch.tensor(pts - centroid[:, None], dtype=torch.float32),
@@ -124,7 +126,7 @@ def augment(
     rf = r.float()
     out = dict(batch)
     out["points"] = torch.einsum("bij,bnj->bni", rf, batch["points"])
-    for key in ("pivot", "motion", "axis_cam"):
+    for key in ("pivot", "motion", "axis_cam", "normals"):
         out[key] = torch.einsum("bij,bkj->bki", rf, batch[key])
     rot = torch.einsum("bij,bpjk->bpik", r, batch["rot"])
     trans = torch.einsum("bij,bpj->bpi", r, batch["trans"])
@@ -175,8 +177,8 @@ def load_checkpoint(path: Path) -> tuple[DICArtNet, TrainConfig, dict[str, Any]]
     try:
         blob = torch.load(path, map_location="cpu", weights_only=True)
         cfg = json.loads(blob["config"])
-        train = TrainConfig(**cfg["train"])
-        net = DICArtNet(NetConfig(**({"axis_frame": "camera"} | cfg["net"])), train.steps)  # older: camera frame
+        train = TrainConfig(**({"normals": False} | cfg["train"]))  # older checkpoints: no normals,
+        net = DICArtNet(NetConfig(**({"axis_frame": "camera"} | cfg["net"])), train.steps)  # camera-frame axes
         net.load_state_dict(blob["state_dict"])
     except CheckpointError:
         raise
@@ -195,7 +197,7 @@ def validate(
 
     net.eval()
     n = min(config.val_samples, len(val["points"]))
-    memory, g = net.encode(val["points"][:n])
+    memory, g = net.encode(val["points"][:n], val["normals"][:n])
     gen = torch.Generator().manual_seed(0)
     _, probs = diffusion.sample(
         lambda x, t: net.denoise(x, t, memory, g), n, net.config.n_tokens, "flow", config.val_reverse_steps, gen
@@ -278,7 +280,7 @@ def train(config: TrainConfig, train_dir: Path, val_dir: Path, out: Path, log: A
     meta = Path(train_dir) / "dataset.json"
     data_meta = json.loads(meta.read_text()) if meta.exists() else None
     val = prepare(load_dataset(val_dir), config.category, tok)
-    net = DICArtNet(NetConfig(bins=config.bins, n_parts=N_PARTS[config.category]), config.steps)
+    net = DICArtNet(NetConfig(bins=config.bins, n_parts=N_PARTS[config.category], normals=config.normals), config.steps)
     opt = torch.optim.Adam(net.parameters(), lr=config.lr)
     start = 0
     last = out / "last.pt"
@@ -311,7 +313,7 @@ def train(config: TrainConfig, train_dir: Path, val_dir: Path, out: Path, log: A
                 b = augment(b, tok, config.aug_deg, aug_rng)
             t = torch.randint(1, config.steps + 1, (len(idx),), generator=gen)
             xt = diffusion.q_sample(b["tokens"], t, gen)
-            memory, g = net.encode(b["points"])
+            memory, g = net.encode(b["points"], b["normals"])
             logits = net.denoise(xt, t, memory, g)
             l_tok = diffusion.loss(logits, b["tokens"], xt, t, tok.soft_labels(b["tokens"], config.label_sigma))
             l_kin = kin_loss(net.kinematics(g), b, kind)
