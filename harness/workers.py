@@ -21,10 +21,13 @@ from harness.runner import EvalConfig
 
 
 def _worker_main(config: EvalConfig, conn: Connection, rerun_dir: Path | None) -> None:
+    import torch
+
     from harness.estimator import make_estimator
     from harness.runner import make_task_env, run_episode
     from policies.grasp_pull import GraspPullPolicy
 
+    torch.set_num_threads(1)  # the workers are the parallelism; more threads each only oversubscribe the cores
     try:
         env = make_task_env(config)
         estimator = make_estimator(config.estimator)

@@ -1,29 +1,32 @@
 #!/usr/bin/env bash
 # DICArt benchmark: the numbers the project reports for its estimator.
-#   - closed loop on both tasks, 100 held-out test episodes (seed 0), the same seeds for
-#     oracle, dicart (flow reverse, coupling on) and the ablations reverse=vanilla, coupling=off;
+#   - closed loop, 100 held-out test episodes (seed 0) per task, the same seeds for oracle,
+#     dicart (flow reverse, coupling on) and the ablations reverse=vanilla and coupling=off;
 #   - pose accuracy beside the paper's ArtImage numbers (apeloop accuracy);
-#   - paired comparisons and the report;
+#   - paired comparisons per task and the report;
 #   - estimate latency at 100 reverse steps, one hypothesis, and its share of an episode.
-# Resumable like every apeloop eval; EPISODES=N for a shorter run. Results under runs/bench-dicart.
+# Resumable like every apeloop eval. Environment: EPISODES (100), TASKS (both), WORKERS (2),
+# OUT (runs/bench-dicart).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 EPISODES=${EPISODES:-100}
+TASKS=${TASKS:-"OpenDrawer-v1 OpenLaptop-v1"}
+WORKERS=${WORKERS:-2}
 OUT=${OUT:-runs/bench-dicart}
 mkdir -p "$OUT"
-dirs=()
-for task in OpenDrawer-v1 OpenLaptop-v1; do
+for task in $TASKS; do
+  dirs=()
   for estimator in oracle dicart dicart:reverse=vanilla dicart:coupling=off; do
     name="$task-${estimator//[:=,]/-}"
-    .venv/bin/apeloop eval --task "$task" --estimator "$estimator" --episodes "$EPISODES" --workers 2 --out "$OUT/$name"
+    .venv/bin/apeloop eval --task "$task" --estimator "$estimator" --episodes "$EPISODES" --workers "$WORKERS" \
+      --out "$OUT/$name"
     dirs+=("$OUT/$name")
   done
-  .venv/bin/apeloop compare "${dirs[@]: -4}" --json "$OUT/compare-$task.json" | tee "$OUT/compare-$task.md"
+  .venv/bin/apeloop compare "${dirs[@]}" --json "$OUT/compare-$task.json" | tee "$OUT/compare-$task.md"
+  category=$([ "$task" = OpenDrawer-v1 ] && echo drawer || echo laptop)
+  .venv/bin/apeloop bench-dicart --category "$category" --steps 100 --hypotheses 1 --repeats 20 --episodes 10 \
+    --threads "$WORKERS" --json "$OUT/latency-$category.json"
 done
 .venv/bin/apeloop accuracy "$OUT"/*-dicart* --json "$OUT/accuracy.json" | tee "$OUT/accuracy.md"
-.venv/bin/apeloop report "${dirs[@]}" --out "$OUT/report"
-for category in drawer laptop; do
-  .venv/bin/apeloop bench-dicart --category "$category" --steps 100 --hypotheses 1 --repeats 20 --episodes 10 \
-    --json "$OUT/latency-$category.json"
-done
+.venv/bin/apeloop report "$OUT"/*-v1-* --out "$OUT/report"
