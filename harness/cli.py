@@ -147,7 +147,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from dicart.train import TrainConfig, train
 
     torch.set_num_threads(args.threads)
-    config = TrainConfig(args.category, epochs=args.epochs, batch=args.batch, seed=args.seed, samples=args.samples)
+    config = TrainConfig(
+        args.category, epochs=args.epochs, batch=args.batch, seed=args.seed, samples=args.samples, normals=args.normals
+    )
     path = train(config, Path(args.data), Path(args.val), Path(args.out))
     print(f"wrote {path}")
     return 0
@@ -258,6 +260,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--val", required=True, help="gen-data directory of the val split")
     p.add_argument("--epochs", type=int, default=60, help="also the length of the cosine learning-rate schedule")
     p.add_argument("--samples", type=int, default=0, help="train on the first N samples (0: all)")
+    p.add_argument(
+        "--normals",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="feed per-point surface normals to the encoder (--no-normals: coordinates only)",
+    )
     p.add_argument("--batch", type=int, default=64)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=2)
