@@ -61,6 +61,7 @@ class TrainConfig:
     samples: int = 0
     aug_deg: float = 10.0
     normals: bool = True
+    memory_points: int = 128
     steps: int = 100
     bins: int = 360
     trans_range: float = 0.5
@@ -280,7 +281,10 @@ def train(config: TrainConfig, train_dir: Path, val_dir: Path, out: Path, log: A
     meta = Path(train_dir) / "dataset.json"
     data_meta = json.loads(meta.read_text()) if meta.exists() else None
     val = prepare(load_dataset(val_dir), config.category, tok)
-    net = DICArtNet(NetConfig(bins=config.bins, n_parts=N_PARTS[config.category], normals=config.normals), config.steps)
+    net_config = NetConfig(
+        bins=config.bins, n_parts=N_PARTS[config.category], normals=config.normals, memory_points=config.memory_points
+    )
+    net = DICArtNet(net_config, config.steps)
     opt = torch.optim.Adam(net.parameters(), lr=config.lr)
     start = 0
     last = out / "last.pt"

@@ -148,7 +148,13 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(args.threads)
     config = TrainConfig(
-        args.category, epochs=args.epochs, batch=args.batch, seed=args.seed, samples=args.samples, normals=args.normals
+        args.category,
+        epochs=args.epochs,
+        batch=args.batch,
+        seed=args.seed,
+        samples=args.samples,
+        normals=args.normals,
+        memory_points=args.memory_points,
     )
     path = train(config, Path(args.data), Path(args.val), Path(args.out))
     print(f"wrote {path}")
@@ -266,6 +272,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=True,
         help="feed per-point surface normals to the encoder (--no-normals: coordinates only)",
     )
+    p.add_argument("--memory-points", type=int, default=128, help="point features the token denoiser attends to")
     p.add_argument("--batch", type=int, default=64)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=2)
