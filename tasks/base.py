@@ -222,12 +222,21 @@ class ArticulatedTaskEnv(BaseEnv):
         i = self._joint_index[self.target_part]
         return float(self.joint_states()[i] - self._initial_state[i])
 
+    @staticmethod
+    def _world_pose(pose: Any) -> np.ndarray:
+        """(4, 4) of a SAPIEN pose (CPU simulation: read straight from PhysX, which is two orders
+        of magnitude cheaper than ManiSkill's batched wrappers and runs every control step) or of
+        a batched ManiSkill pose."""
+        if isinstance(pose, sapien.Pose):
+            return pose_from_wxyz(np.asarray(pose.p), np.asarray(pose.q))
+        return pose_from_wxyz(pose.p[0].cpu().numpy(), pose.q[0].cpu().numpy())
+
     def ground_truth(self) -> ArticulationEstimate:
         """Ground-truth articulation, world frame (privileged: the harness decides who sees it)."""
         parts = []
         for name in self.asset.part_names:
             link = self.object.links_map[self.asset.part_links[name]]
-            t = pose_from_wxyz(link.pose.p[0].cpu().numpy(), link.pose.q[0].cpu().numpy())
+            t = self._world_pose(link._objs[0].entity_pose if not self.gpu_sim_enabled else link.pose)
             parts.append(Part(name, t @ self.asset.part_offsets[name], self.asset.extents[name]))
         states = self.joint_states()
         joints = []
@@ -235,8 +244,9 @@ class ArticulatedTaskEnv(BaseEnv):
         active = self.object.active_joints
         for name in self.asset.part_names[1:]:
             i = self._joint_index[name]
-            jp = active[i].get_global_pose()
-            t = pose_from_wxyz(jp.p[0].cpu().numpy(), jp.q[0].cpu().numpy())
+            t = self._world_pose(
+                active[i]._objs[0].get_global_pose() if not self.gpu_sim_enabled else active[i].get_global_pose()
+            )
             lim = active[i].get_limits()[0].cpu().numpy() - self._lower[i]
             kind = "revolute" if "revolute" in str(active[i].type[0]) else "prismatic"
             joints.append(Joint(root, name, kind, t[:3, 0], t[:3, 3], float(states[i]), lim))  # type: ignore[arg-type]
