@@ -14,11 +14,8 @@ import statistics
 import time
 from typing import Any
 
-import numpy as np
-
 from dicart.data import TASK_OF
 from dicart.estimator import DICArtEstimator
-from harness.contract import Goal, Observation
 
 
 def run(
@@ -30,9 +27,8 @@ def run(
     episodes: int = 10,
 ) -> dict[str, Any]:
     """Latency of ``estimate()`` and its share of closed-loop episodes (see the module doc)."""
-    from harness.runner import EvalConfig, episode_seeds, make_task_env, run_episode
+    from harness.runner import EvalConfig, episode_seeds, make_observation, make_task_env, run_episode
     from policies.grasp_pull import GraspPullPolicy
-    from tasks.points import object_points
 
     spec = f"dicart:steps={steps},hypotheses={hypotheses}" + (f",checkpoint={checkpoint}" if checkpoint else "")
     config = EvalConfig(TASK_OF[category], spec, episodes=max(episodes, 1))
@@ -42,11 +38,7 @@ def run(
     for i, seed in enumerate(episode_seeds(config.seed, repeats + 1)):
         env.reset(seed=seed)
         base: Any = env.unwrapped
-        cap = base.capture()
-        pc = object_points(cap.depth, cap.part_labels, cap.intrinsics, np.random.default_rng(seed))
-        obs = Observation(
-            cap.depth, cap.mask, cap.intrinsics, cap.extrinsics, category, Goal(base.target_part, 0.0), pc.points
-        )
+        obs = make_observation(base, base.capture(), seed, config)
         est.reset(seed)
         t0 = time.perf_counter()
         est.estimate(obs)

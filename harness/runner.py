@@ -143,11 +143,22 @@ def run_episode(
     return record
 
 
+def make_observation(base: Any, cap: Any, seed: int, config: EvalConfig) -> Observation:
+    """What an estimator sees of a rendered frame: depth, mask, camera, category, goal and the
+    masked cloud (``config.n_points``, resampled from the episode seed). Raises ContractError for
+    an unusable frame (empty or non-finite depth)."""
+    from tasks.points import object_points
+
+    pc = object_points(cap.depth, cap.part_labels, cap.intrinsics, np.random.default_rng([seed, 17]), config.n_points)
+    goal = Goal(base.target_part, base.success_amount)
+    return Observation(cap.depth, cap.mask, cap.intrinsics, cap.extrinsics, TASK_CATEGORY[config.task], goal, pc.points)
+
+
 def _run_episode(
     env: Any, estimator: Estimator, policy: Any, seed: int, config: EvalConfig
 ) -> tuple[dict[str, Any], np.ndarray | None]:
     """The episode's record and the observed cloud (camera frame; None if there was none)."""
-    from tasks.points import object_points, visible_ratios
+    from tasks.points import visible_ratios
 
     t_start = time.perf_counter()
     points: np.ndarray | None = None
@@ -171,22 +182,11 @@ def _run_episode(
     timing = {"estimate_s": 0.0, "policy_s": 0.0, "sim_s": 0.0}
     record["timing"] = timing
     try:
-        pc = object_points(
-            cap.depth, cap.part_labels, cap.intrinsics, np.random.default_rng([seed, 17]), config.n_points
-        )
-        obs = Observation(
-            cap.depth,
-            cap.mask,
-            cap.intrinsics,
-            cap.extrinsics,
-            TASK_CATEGORY[config.task],
-            Goal(base.target_part, base.success_amount),
-            pc.points,
-        )
+        obs = make_observation(base, cap, seed, config)
     except ContractError as exc:
         record.update(failure="bad_observation", error=str(exc))
         return _finish(record, base, t_start), points
-    points = pc.points
+    points = obs.points
     estimator.reset(seed)
     if is_privileged(estimator):
         estimator.receive_ground_truth(gt_world.transformed(cap.extrinsics))
