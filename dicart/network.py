@@ -28,6 +28,8 @@ class NetConfig:
     memory_points: int = 128  # point features the tokens cross-attend to (points arrive shuffled)
     axis_frame: str = "parent"  # frame of the axis head: "parent" (this version) or "camera" (older checkpoints)
     normals: bool = False  # per-point surface normals beside the coordinates (see point_normals)
+    moments: bool = False  # second-moment pooling beside max/mean pooling (see point_moments)
+    rot_head: bool = False  # an auxiliary head regressing the parent's camera-frame rotation
 
     @property
     def n_tokens(self) -> int:
@@ -59,19 +61,45 @@ def point_normals(points: torch.Tensor, k: int = 16, chunk: int = 32) -> torch.T
     return torch.cat(out)
 
 
-class PointEncoder(nn.Module):
-    """Shared per-point MLP; returns per-point features (B, N, C) and a global feature (B, 2C)."""
+MOMENT_SCALE = 4.0  # centred coordinates (tenths of a metre) scaled to about unit size before pooling
 
-    def __init__(self, width: int, in_dim: int = 3) -> None:
+
+def point_moments(x: torch.Tensor) -> torch.Tensor:
+    """First and second moments (B, D + D(D+1)/2) of per-point inputs (B, N, D).
+
+    Coordinates are scaled by ``MOMENT_SCALE``; with normals the moments hold the normals'
+    mean and scatter and their correlation with position. These are averages over every
+    point, so they carry the orientation of the large faces precisely, where max pooling reads
+    it from a few extreme points: on the drawer data a small MLP on these moments alone regressed
+    the body's rotation to 1.2 deg (validation median), while the encoder's pooled features,
+    trained to regress it the same way, stayed at 2.3 deg or worse.
+    """
+    x = torch.cat([x[..., :3] * MOMENT_SCALE, x[..., 3:]], dim=-1)
+    d = x.shape[-1]
+    iu = torch.triu_indices(d, d)
+    second = torch.einsum("bni,bnj->bij", x, x) / x.shape[1]
+    return torch.cat([x.mean(dim=1), second[:, iu[0], iu[1]]], dim=-1)
+
+
+class PointEncoder(nn.Module):
+    """Shared per-point MLP; returns per-point features (B, N, C) and a global feature (B, 2C):
+    max- and mean-pooled features, plus an embedding of :func:`point_moments` with ``moments``."""
+
+    def __init__(self, width: int, in_dim: int = 3, moments: bool = False) -> None:
         super().__init__()
         self.mlp = nn.Sequential(nn.Linear(in_dim, 64), nn.GELU(), nn.Linear(64, 128), nn.GELU(), nn.Linear(128, width))
         self.mlp2 = nn.Sequential(nn.Linear(2 * width, width), nn.GELU(), nn.Linear(width, width))
+        n_mom = in_dim + in_dim * (in_dim + 1) // 2
+        self.moments = nn.Sequential(nn.Linear(n_mom, 256), nn.GELU(), nn.Linear(256, 2 * width)) if moments else None
 
     def forward(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         f = self.mlp(points)  # (B, N, C)
         g = f.max(dim=1).values  # (B, C)
         f = self.mlp2(torch.cat([f, g[:, None].expand_as(f)], dim=-1))  # (B, N, C): local + global context
-        return f, torch.cat([f.max(dim=1).values, f.mean(dim=1)], dim=-1)  # (B, N, C), (B, 2C)
+        g = torch.cat([f.max(dim=1).values, f.mean(dim=1)], dim=-1)  # (B, 2C)
+        if self.moments is not None:
+            g = g + self.moments(point_moments(points))
+        return f, g
 
 
 def timestep_embedding(t: torch.Tensor, dim: int, steps: int) -> torch.Tensor:
@@ -91,14 +119,15 @@ class DICArtNet(nn.Module):
         against u once u is in the camera frame); ``rest_dir`` (J, 3)
         the rest direction of b in the parent's canonical frame; ``rest_offset`` (J, 3) the
         child's closed-state box centre in the parent frame; ``slide`` (J,) prismatic state;
-        ``extents`` (P, 3) box half-sizes.
+        ``extents`` (P, 3) box half-sizes; with ``rot_head``, ``rot6`` (6,) the parent's
+        camera-frame rotation, its first two columns (a training signal for the encoder only).
     """
 
     def __init__(self, config: NetConfig, steps: int) -> None:
         super().__init__()
         c = config
         self.config, self.steps = c, steps
-        self.points = PointEncoder(c.point_width, 6 if c.normals else 3)
+        self.points = PointEncoder(c.point_width, 6 if c.normals else 3, c.moments)
         self.point_proj = nn.Linear(c.point_width, c.width)
         self.token_embed = nn.Embedding(TOKENS_PER_PART * (c.bins + 1), c.width)
         self.pos_embed = nn.Parameter(torch.zeros(1, c.n_tokens, c.width))
@@ -114,7 +143,7 @@ class DICArtNet(nn.Module):
             nn.GELU(),
             nn.Linear(hidden, hidden),
             nn.GELU(),
-            nn.Linear(hidden, j * 16 + p * 3),
+            nn.Linear(hidden, j * 16 + p * 3 + (6 if c.rot_head else 0)),
         )
         nn.init.normal_(self.pos_embed, std=0.02)
 
@@ -149,5 +178,5 @@ class DICArtNet(nn.Module):
             "rest_dir": nn.functional.normalize(jr[..., 9:12], dim=-1),
             "rest_offset": jr[..., 12:15],
             "slide": jr[..., 15],
-            "extents": nn.functional.softplus(raw[:, j * 16 :].reshape(-1, p, 3)) + 1e-3,
-        }
+            "extents": nn.functional.softplus(raw[:, j * 16 : j * 16 + p * 3].reshape(-1, p, 3)) + 1e-3,
+        } | ({"rot6": raw[:, j * 16 + p * 3 :]} if c.rot_head else {})

@@ -49,6 +49,10 @@ class TrainConfig:
     predictor is 2.5 deg off on drawers); without the augmentation the network can sit near the
     mean rotation instead of reading it from the geometry.
 
+    ``moments``: the encoder adds second-moment pooling (``dicart.network.point_moments``).
+    ``rot_weight``: weight of an auxiliary loss regressing the parent's camera-frame rotation
+    from the global feature (0: no such head).
+
     Every random draw of epoch ``e`` is seeded by ``(seed, e)``, so a resumed run draws what
     the uninterrupted one would have.
     """
@@ -61,6 +65,8 @@ class TrainConfig:
     samples: int = 0
     aug_deg: float = 10.0
     normals: bool = True
+    moments: bool = True
+    rot_weight: float = 0.0
     memory_points: int = 128
     steps: int = 100
     bins: int = 360
@@ -144,7 +150,9 @@ def _dir(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return (a - b).norm(dim=-1).mean()
 
 
-def kin_loss(pred: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], kind: str) -> torch.Tensor:
+def kin_loss(
+    pred: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], kind: str, rot_weight: float = 0.0
+) -> torch.Tensor:
     """Regression loss of the kinematic heads."""
     loss = (
         _dir(pred["axis"], batch["axis"])
@@ -156,6 +164,9 @@ def kin_loss(pred: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], kind
         loss = loss + _dir(pred["motion"], batch["motion"]) + _dir(pred["rest_dir"], batch["rest_dir"])
     else:
         loss = loss + F.l1_loss(pred["slide"], batch["slide"])
+    if "rot6" in pred:  # the parent's first two rotation columns, camera frame
+        target = batch["rot"][:, 0, :, :2].transpose(1, 2).reshape(-1, 6).to(pred["rot6"].dtype)
+        loss = loss + rot_weight * (pred["rot6"] - target).norm(dim=-1).mean()
     return loss
 
 
@@ -178,7 +189,7 @@ def load_checkpoint(path: Path) -> tuple[DICArtNet, TrainConfig, dict[str, Any]]
     try:
         blob = torch.load(path, map_location="cpu", weights_only=True)
         cfg = json.loads(blob["config"])
-        train = TrainConfig(**({"normals": False} | cfg["train"]))  # older checkpoints: no normals,
+        train = TrainConfig(**({"normals": False, "moments": False} | cfg["train"]))  # older: no normals,
         net = DICArtNet(NetConfig(**({"axis_frame": "camera"} | cfg["net"])), train.steps)  # camera-frame axes
         net.load_state_dict(blob["state_dict"])
     except CheckpointError:
@@ -282,7 +293,12 @@ def train(config: TrainConfig, train_dir: Path, val_dir: Path, out: Path, log: A
     data_meta = json.loads(meta.read_text()) if meta.exists() else None
     val = prepare(load_dataset(val_dir), config.category, tok)
     net_config = NetConfig(
-        bins=config.bins, n_parts=N_PARTS[config.category], normals=config.normals, memory_points=config.memory_points
+        bins=config.bins,
+        n_parts=N_PARTS[config.category],
+        normals=config.normals,
+        moments=config.moments,
+        rot_head=config.rot_weight > 0,
+        memory_points=config.memory_points,
     )
     net = DICArtNet(net_config, config.steps)
     opt = torch.optim.Adam(net.parameters(), lr=config.lr)
@@ -320,7 +336,7 @@ def train(config: TrainConfig, train_dir: Path, val_dir: Path, out: Path, log: A
             memory, g = net.encode(b["points"], b["normals"])
             logits = net.denoise(xt, t, memory, g)
             l_tok = diffusion.loss(logits, b["tokens"], xt, t, tok.soft_labels(b["tokens"], config.label_sigma))
-            l_kin = kin_loss(net.kinematics(g), b, kind)
+            l_kin = kin_loss(net.kinematics(g), b, kind, config.rot_weight)
             loss = l_tok + config.kin_weight * l_kin
             opt.zero_grad()
             loss.backward()

@@ -154,6 +154,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
         seed=args.seed,
         samples=args.samples,
         normals=args.normals,
+        moments=args.moments,
+        rot_weight=args.rot_weight,
         memory_points=args.memory_points,
     )
     path = train(config, Path(args.data), Path(args.val), Path(args.out))
@@ -271,6 +273,15 @@ def build_parser() -> argparse.ArgumentParser:
         action=argparse.BooleanOptionalAction,
         default=True,
         help="feed per-point surface normals to the encoder (--no-normals: coordinates only)",
+    )
+    p.add_argument(
+        "--moments",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="add second-moment pooling of the points (and normals) to the global feature",
+    )
+    p.add_argument(
+        "--rot-weight", type=float, default=0.0, help="weight of an auxiliary camera-frame rotation loss (0: off)"
     )
     p.add_argument("--memory-points", type=int, default=128, help="point features the token denoiser attends to")
     p.add_argument("--batch", type=int, default=64)

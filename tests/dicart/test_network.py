@@ -24,3 +24,41 @@ def test_a_network_with_normals_refuses_points_alone() -> None:
     assert memory.shape[:2] == (1, 64) and g.shape == (1, 2 * net.config.point_width)
     with pytest.raises(ValueError, match="normals"):
         net.encode(pts)
+
+
+def test_point_moments_agree_with_a_direct_computation() -> None:
+    from dicart.network import MOMENT_SCALE, point_moments
+
+    rng = np.random.default_rng(1)
+    x = rng.normal(size=(2, 40, 6))
+    got = point_moments(torch.tensor(x)).numpy()
+    for b in range(2):
+        y = x[b].copy()
+        y[:, :3] *= MOMENT_SCALE
+        second = [np.mean(y[:, i] * y[:, j]) for i in range(6) for j in range(i, 6)]
+        np.testing.assert_allclose(got[b], np.concatenate([y.mean(axis=0), second]), rtol=1e-10)
+
+
+def test_moment_pooling_reads_the_tilt_of_a_plane() -> None:
+    """A plane z = 0 turned by 1 deg about y: the pooled x*z moment moves by exactly
+    -sin cos mean(x^2), a signal spread over every point rather than a few extreme ones."""
+    from dicart.network import MOMENT_SCALE, point_moments
+
+    rng = np.random.default_rng(2)
+    plane = np.c_[rng.uniform(-0.2, 0.2, (512, 2)), np.zeros(512)]
+    a = np.radians(1.0)
+    turned = plane @ np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]]).T
+    m0, m1 = (point_moments(torch.tensor(p[None])).numpy()[0] for p in (plane, turned))
+    xz = 3 + 2  # after the 3 means, the upper triangle runs xx, xy, xz, ...
+    expected = -np.sin(a) * np.cos(a) * np.mean(plane[:, 0] ** 2) * MOMENT_SCALE**2
+    assert m0[xz] == pytest.approx(0.0, abs=1e-12)
+    assert m1[xz] == pytest.approx(expected, rel=1e-9)
+
+
+def test_rotation_head_is_optional_and_old_configs_lack_it() -> None:
+    plain = DICArtNet(NetConfig(n_parts=4), steps=10)
+    aux = DICArtNet(NetConfig(n_parts=4, moments=True, rot_head=True), steps=10)
+    _, g = aux.encode(torch.randn(3, 64, 3))
+    out = aux.kinematics(g)
+    assert out["rot6"].shape == (3, 6) and out["extents"].shape == (3, 4, 3)
+    assert "rot6" not in plain.kinematics(plain.encode(torch.randn(3, 64, 3))[1])

@@ -1,6 +1,7 @@
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -139,3 +140,21 @@ def test_direction_loss_leads_away_from_the_antipode_of_an_axis_aligned_target()
         loss.backward()
         opt.step()
     assert float(loss) < 0.02  # an L1 distance stays at the antipode (a local minimum on the sphere)
+
+
+def test_auxiliary_rotation_loss_is_the_distance_of_the_parents_first_two_columns() -> None:
+    from scipy.spatial.transform import Rotation
+
+    from dicart.train import kin_loss
+
+    rng = np.random.default_rng(3)
+    b, j, p = 5, 3, 4
+    rot = torch.tensor(Rotation.random(b * p, random_state=4).as_matrix().reshape(b, p, 3, 3))
+    keys = {"axis": (b, j, 3), "pivot": (b, j, 3), "rest_offset": (b, j, 3), "extents": (b, p, 3), "slide": (b, j)}
+    pred = {k: torch.tensor(rng.normal(size=s), dtype=torch.float32) for k, s in keys.items()}
+    batch = {k: torch.tensor(rng.normal(size=s), dtype=torch.float32) for k, s in keys.items()} | {"rot": rot}
+    base = kin_loss(pred, batch, "prismatic", 0.5)
+    pred["rot6"] = torch.tensor(rng.normal(size=(b, 6)), dtype=torch.float32)
+    cols = np.concatenate([rot[:, 0, :, 0].numpy(), rot[:, 0, :, 1].numpy()], axis=1)
+    expected = 0.5 * np.linalg.norm(pred["rot6"].numpy() - cols, axis=1).mean()
+    assert float(kin_loss(pred, batch, "prismatic", 0.5) - base) == pytest.approx(expected, rel=1e-5)
