@@ -66,7 +66,7 @@ class TrainConfig:
     aug_deg: float = 10.0
     normals: bool = True
     moments: bool = True
-    rot_weight: float = 0.0
+    rot_weight: float = 1.0
     memory_points: int = 128
     steps: int = 100
     bins: int = 360
@@ -189,7 +189,8 @@ def load_checkpoint(path: Path) -> tuple[DICArtNet, TrainConfig, dict[str, Any]]
     try:
         blob = torch.load(path, map_location="cpu", weights_only=True)
         cfg = json.loads(blob["config"])
-        train = TrainConfig(**({"normals": False, "moments": False} | cfg["train"]))  # older: no normals,
+        old = {"normals": False, "moments": False, "rot_weight": 0.0}  # older checkpoints lack these
+        train = TrainConfig(**(old | cfg["train"]))
         net = DICArtNet(NetConfig(**({"axis_frame": "camera"} | cfg["net"])), train.steps)  # camera-frame axes
         net.load_state_dict(blob["state_dict"])
     except CheckpointError:

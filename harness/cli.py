@@ -281,7 +281,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="add second-moment pooling of the points (and normals) to the global feature",
     )
     p.add_argument(
-        "--rot-weight", type=float, default=0.0, help="weight of an auxiliary camera-frame rotation loss (0: off)"
+        "--rot-weight", type=float, default=1.0, help="weight of an auxiliary camera-frame rotation loss (0: off)"
     )
     p.add_argument("--memory-points", type=int, default=128, help="point features the token denoiser attends to")
     p.add_argument("--batch", type=int, default=64)
