@@ -8,6 +8,8 @@ class, errors against ground truth, visible ratios, timings and the estimate its
 Files in the output directory:
 
 - ``config.json``: the resolved run configuration (a rerun must match it to resume).
+- ``estimator.json``: the estimator's resolved options (model weights' hashes included); a rerun
+  whose estimator resolves differently (say, a retrained checkpoint) refuses to resume.
 - ``episodes.jsonl``: one JSON record per episode, appended and flushed as each finishes.
   Rerunning with the same directory skips the seeds already recorded.
 - ``summary.json``: aggregates (see :func:`summarize_run`), rewritten at the end of a run.
@@ -285,6 +287,25 @@ def _finish(record: dict[str, Any], base: Any, t_start: float) -> dict[str, Any]
     return _jsonable(record)  # type: ignore[no-any-return]
 
 
+def _check_estimator(out: Path, estimator: Estimator, has_records: bool) -> None:
+    """Refuse to add episodes of another estimator (same spec, other weights) to a run."""
+    options = json.loads(json.dumps(estimator_config(estimator)))
+    path = out / "estimator.json"
+    old = None
+    if path.exists():
+        old = json.loads(path.read_text())
+    elif has_records and (out / "summary.json").exists():  # runs written before estimator.json
+        old = json.loads((out / "summary.json").read_text()).get("provenance", {}).get("estimator_options")
+    if has_records and old is not None and old != options:
+        changed = sorted(k for k in set(old) | set(options) if old.get(k) != options.get(k))
+        raise RunError(
+            f"{out} holds episodes of another estimator (changed: "
+            + ", ".join(f"{k} {old.get(k)!r} -> {options.get(k)!r}" for k in changed)
+            + "); use a new --out or delete it"
+        )
+    path.write_text(json.dumps(options, indent=2))
+
+
 def provenance(config: EvalConfig, estimator: Estimator) -> dict[str, Any]:
     """Resolved configuration, seeds, git revision and package versions of a run."""
     from importlib import metadata
@@ -454,9 +475,10 @@ def run_eval(
         old = json.loads(cfg_path.read_text())
         if {k: v for k, v in old.items() if k != "episodes"} != {k: v for k, v in cfg.items() if k != "episodes"}:
             raise RunError(f"{out} holds results of another run ({old}); use a new --out or the same settings")
-    cfg_path.write_text(json.dumps(cfg, indent=2))
     episodes_path = out / "episodes.jsonl"
     records = _read_records(episodes_path)
+    _check_estimator(out, estimator, bool(records))
+    cfg_path.write_text(json.dumps(cfg, indent=2))
     wanted = episode_seeds(config.seed, config.episodes)
     done = {r["seed"] for r in records}
     with episodes_path.open("w") as fh:  # rewrite without a torn line, then append

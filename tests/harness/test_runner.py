@@ -170,3 +170,17 @@ def test_empty_or_nan_depth_is_a_recorded_bad_observation(
         drawer_env, make_estimator("oracle"), GraspPullPolicy(), 8, EvalConfig("OpenDrawer-v1", "oracle")
     )
     assert record["failure"] == "bad_observation" and fragment in record["error"] and not record["success"]
+
+
+def test_a_run_refuses_to_resume_with_an_estimator_that_resolves_differently(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    config = EvalConfig("OpenLaptop-v1", "oracle", episodes=1, seed=3)
+    run_eval(config, out)
+    stored = json.loads((out / "estimator.json").read_text())
+    (out / "estimator.json").write_text(json.dumps(stored | {"checkpoint_sha256": "drawer.pt=0123"}))  # retrained
+    before = (out / "episodes.jsonl").read_text()
+    with pytest.raises(RunError, match=r"another estimator.*checkpoint_sha256"):
+        run_eval(EvalConfig("OpenLaptop-v1", "oracle", episodes=2, seed=3), out)
+    assert (out / "episodes.jsonl").read_text() == before
+    (out / "estimator.json").write_text(json.dumps(stored))
+    assert run_eval(EvalConfig("OpenLaptop-v1", "oracle", episodes=2, seed=3), out)["episodes"] == 2
