@@ -43,10 +43,8 @@ class NetConfig:
 def point_normals(points: torch.Tensor, k: int = 16, chunk: int = 32) -> torch.Tensor:
     """Unit surface normals (B, N, 3) of camera-frame clouds (B, N, 3), facing the camera.
 
-    Each normal is the least-variance direction of the point's k nearest neighbours. The pooled
-    normals carry the object's orientation far more precisely than coordinates alone: on the
-    drawer data, an MLP on coordinates stayed near the mean rotation, while the drawer fronts'
-    points fix the body's orientation to 0.07 deg.
+    Each normal is the least-variance direction of the point's k nearest neighbours; pooled
+    (see :func:`point_moments`) they carry the orientation of the object's large faces.
     """
     out = []
     for batch in points.split(chunk):
