@@ -79,8 +79,11 @@ class TrainConfig:
     val_reverse_steps: int = 20
 
 
-def prepare(data: dict[str, np.ndarray], category: str, tok: PoseTokenizer) -> dict[str, torch.Tensor]:
-    """Centred points, tokens and head targets as tensors."""
+def prepare(
+    data: dict[str, np.ndarray], category: str, tok: PoseTokenizer, normals: bool = True
+) -> dict[str, torch.Tensor]:
+    """Centred points, tokens and head targets as tensors; with ``normals``, the points' normals
+    (about 9 ms a cloud on one core, so left out for a network that does not read them)."""
     pts = data["points"].astype(np.float64)
     centroid = pts.mean(axis=1)  # (N, 3)
     poses = data["poses"].astype(np.float64)  # (N, P, 4, 4)
@@ -105,7 +108,6 @@ def prepare(data: dict[str, np.ndarray], category: str, tok: PoseTokenizer) -> d
         for k in keys:
             heads[k].append(np.stack([p[k] for p in per]))
     out = {
-        "normals": point_normals(torch.tensor(pts, dtype=torch.float32)),
         "rot": torch.tensor(poses[:, :, :3, :3]),
         "trans": torch.tensor(trans),
         "points": torch.tensor(pts - centroid[:, None], dtype=torch.float32),
@@ -114,6 +116,8 @@ def prepare(data: dict[str, np.ndarray], category: str, tok: PoseTokenizer) -> d
         "axis_cam": torch.tensor(data["axes"], dtype=torch.float32),
     }
     out.update({k: torch.tensor(np.asarray(v), dtype=torch.float32) for k, v in heads.items()})
+    if normals:
+        out["normals"] = point_normals(torch.tensor(pts, dtype=torch.float32))
     return out
 
 
@@ -134,7 +138,8 @@ def augment(
     out = dict(batch)
     out["points"] = torch.einsum("bij,bnj->bni", rf, batch["points"])
     for key in ("pivot", "motion", "axis_cam", "normals"):
-        out[key] = torch.einsum("bij,bkj->bki", rf, batch[key])
+        if key in batch:  # normals only for networks that read them
+            out[key] = torch.einsum("bij,bkj->bki", rf, batch[key])
     rot = torch.einsum("bij,bpjk->bpik", r, batch["rot"])
     trans = torch.einsum("bij,bpj->bpi", r, batch["trans"])
     out["rot"], out["trans"] = rot, trans
@@ -210,7 +215,7 @@ def validate(
 
     net.eval()
     n = min(config.val_samples, len(val["points"]))
-    memory, g = net.encode(val["points"][:n], val["normals"][:n])
+    memory, g = net.encode(val["points"][:n], val["normals"][:n] if "normals" in val else None)
     gen = torch.Generator().manual_seed(0)
     _, probs = diffusion.sample(
         lambda x, t: net.denoise(x, t, memory, g), n, net.config.n_tokens, "flow", config.val_reverse_steps, gen
@@ -289,10 +294,10 @@ def train(config: TrainConfig, train_dir: Path, val_dir: Path, out: Path, log: A
                 f"{train_dir} holds {len(raw['points'])} samples, the config asks for {config.samples}"
             )
         raw = {k: v[: config.samples] for k, v in raw.items()}
-    data = prepare(raw, config.category, tok)
+    data = prepare(raw, config.category, tok, config.normals)
     meta = Path(train_dir) / "dataset.json"
     data_meta = json.loads(meta.read_text()) if meta.exists() else None
-    val = prepare(load_dataset(val_dir), config.category, tok)
+    val = prepare(load_dataset(val_dir), config.category, tok, config.normals)
     net_config = NetConfig(
         bins=config.bins,
         n_parts=N_PARTS[config.category],
@@ -334,7 +339,7 @@ def train(config: TrainConfig, train_dir: Path, val_dir: Path, out: Path, log: A
                 b = augment(b, tok, config.aug_deg, aug_rng)
             t = torch.randint(1, config.steps + 1, (len(idx),), generator=gen)
             xt = diffusion.q_sample(b["tokens"], t, gen)
-            memory, g = net.encode(b["points"], b["normals"])
+            memory, g = net.encode(b["points"], b.get("normals"))
             logits = net.denoise(xt, t, memory, g)
             l_tok = diffusion.loss(logits, b["tokens"], xt, t, tok.soft_labels(b["tokens"], config.label_sigma))
             l_kin = kin_loss(net.kinematics(g), b, kind, config.rot_weight)

@@ -290,13 +290,14 @@ def _finish(record: dict[str, Any], base: Any, t_start: float) -> dict[str, Any]
 def _check_estimator(out: Path, estimator: Estimator, has_records: bool) -> None:
     """Refuse to add episodes of another estimator (same spec, other weights) to a run."""
     options = json.loads(json.dumps(estimator_config(estimator)))
-    path = out / "estimator.json"
-    old = None
-    if path.exists():
-        old = json.loads(path.read_text())
-    elif has_records and (out / "summary.json").exists():  # runs written before estimator.json
-        old = json.loads((out / "summary.json").read_text()).get("provenance", {}).get("estimator_options")
-    if has_records and old is not None and old != options:
+    path, summary = out / "estimator.json", out / "summary.json"
+    old = None  # the options the recorded episodes were run with
+    if has_records:
+        if path.exists():
+            old = json.loads(path.read_text())
+        elif summary.exists():  # runs written before estimator.json
+            old = json.loads(summary.read_text()).get("provenance", {}).get("estimator_options")
+    if old is not None and old != options:
         changed = sorted(k for k in set(old) | set(options) if old.get(k) != options.get(k))
         raise RunError(
             f"{out} holds episodes of another estimator (changed: "

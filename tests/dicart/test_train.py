@@ -158,3 +158,20 @@ def test_auxiliary_rotation_loss_is_the_distance_of_the_parents_first_two_column
     cols = np.concatenate([rot[:, 0, :, 0].numpy(), rot[:, 0, :, 1].numpy()], axis=1)
     expected = 0.5 * np.linalg.norm(pred["rot6"].numpy() - cols, axis=1).mean()
     assert float(kin_loss(pred, batch, "prismatic", 0.5) - base) == pytest.approx(expected, rel=1e-5)
+
+
+def test_the_shipped_laptop_recipe_trains_without_normals(tiny_laptop_data: Path, tmp_path: Path) -> None:
+    """Coordinates only, no moments, no auxiliary rotation head (the laptop checkpoint's options):
+    the normals are neither computed nor needed."""
+    from dicart.data import load_dataset
+    from dicart.tokenizer import PoseTokenizer
+    from dicart.train import augment, prepare
+
+    raw = load_dataset(tiny_laptop_data)
+    batch = prepare(raw, "laptop", PoseTokenizer(), normals=False)
+    assert "normals" not in batch and "normals" not in augment(batch, PoseTokenizer(), 5.0, np.random.default_rng(0))
+    config = TrainConfig(
+        "laptop", epochs=1, batch=4, val_samples=2, val_reverse_steps=2, normals=False, moments=False, rot_weight=0.0
+    )
+    net, saved, _ = load_checkpoint(train(config, tiny_laptop_data, tiny_laptop_data, tmp_path, log=lambda _: None))
+    assert saved == config and not (net.config.normals or net.config.moments or net.config.rot_head)
