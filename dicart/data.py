@@ -2,13 +2,18 @@
 
 ``apeloop gen-data --category drawer --split train --samples N --out DIR`` renders N samples:
 random instances of the split, object poses, joint states and camera poses exactly as the task
-draws them (each sample is one seeded task reset), optionally with depth noise. Each sample
-keeps the masked object point cloud (camera frame), per-point part labels and the ground truth
-in the camera frame: part poses, extents, joint axes, pivots and states.
+draws them (each sample is one seeded reset of the category's task), optionally with depth
+noise. Each sample keeps the masked object point cloud the task's ``observe_labelled()`` gives
+(the observation evaluation hands an estimator; camera frame), its per-point part labels and
+the ground truth in the camera frame: part poses, extents, joint axes, pivots and states.
 
 Samples are written in shards ``shard_00000.npz`` (compressed) of ``shard_size`` samples; a
 shard is written to a temporary name and renamed when complete, so an interrupted run resumes
-by skipping finished shards. Sample ``k`` of a split uses the seed ``SEED_BASE[split] + k``.
+by skipping finished shards. Sample ``k`` of a split uses the seed ``SEED_BASE[split] + k``;
+its noise choice draws from ``default_rng([seed, 5])``, its cloud from ``default_rng([seed, 6])``.
+
+This module needs neither torch nor the task package at import time: the task is reached
+through the registry (:data:`harness.contract.TASKS`) in the worker that renders.
 """
 
 from __future__ import annotations
@@ -23,12 +28,14 @@ from typing import Any
 
 import numpy as np
 
-TASK_OF = {"drawer": "OpenDrawer-v1", "laptop": "OpenLaptop-v1"}
+from dicart.errors import DataError
+from harness.contract import CATEGORIES, TASKS
+
 SEED_BASE = {"train": 100_000_000, "val": 200_000_000, "test": 300_000_000}
+"""Seed of a split's sample 0."""
 
-
-class DataError(ValueError):
-    """Bad data-generation arguments or an unreadable dataset."""
+NOISE_STREAM, POINTS_STREAM = 5, 6
+"""Streams of a sample's seed: whether it is noisy, and the resampling of its point cloud."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -36,7 +43,7 @@ class GenConfig:
     """A data-generation job.
 
     Attributes:
-        category: ``drawer`` or ``laptop``.
+        category: A registered category (``drawer``, ``laptop``).
         split: Instance split the samples come from.
         samples: Number of samples.
         shard_size: Samples per shard file.
@@ -52,24 +59,27 @@ class GenConfig:
     noise_fraction: float = 0.5
 
     def __post_init__(self) -> None:
-        if self.category not in TASK_OF:
-            raise DataError(f"unknown category {self.category!r}; choose one of {sorted(TASK_OF)}")
+        if self.category not in CATEGORIES:
+            raise DataError(f"unknown category {self.category!r}; choose one of {CATEGORIES.names()}")
         if self.split not in SEED_BASE:
             raise DataError(f"unknown split {self.split!r}; choose one of {sorted(SEED_BASE)}")
-        if self.samples < 1 or self.shard_size < 1:
-            raise DataError("samples and shard_size must be >= 1")
+        if self.samples < 1 or self.shard_size < 1 or self.n_points < 1:
+            raise DataError("samples, shard_size and n_points must be >= 1")
+        if not 0.0 <= self.noise_fraction <= 1.0:
+            raise DataError(f"noise_fraction must lie in [0, 1], got {self.noise_fraction}")
 
     @property
     def n_shards(self) -> int:
+        """Shard files of the dataset (the last one may hold fewer samples)."""
         return -(-self.samples // self.shard_size)
 
 
 def _render_shard(config: GenConfig, shard: int) -> dict[str, np.ndarray]:
+    """The samples of one shard, as the arrays :func:`load_dataset` documents."""
     import gymnasium as gym
 
-    import tasks  # noqa: F401
-    from tasks.points import object_points
-
+    task_id = CATEGORIES.get(config.category).task_id
+    TASKS.get(task_id)  # importing the task's class registers it with Gymnasium
     envs: dict[str, Any] = {}
     lo, hi = shard * config.shard_size, min(config.samples, (shard + 1) * config.shard_size)
     out: dict[str, list[Any]] = {
@@ -77,20 +87,19 @@ def _render_shard(config: GenConfig, shard: int) -> dict[str, np.ndarray]:
     }
     for k in range(lo, hi):
         seed = SEED_BASE[config.split] + k
-        noisy = bool(np.random.default_rng([seed, 5]).random() < config.noise_fraction)
+        noisy = bool(np.random.default_rng([seed, NOISE_STREAM]).random() < config.noise_fraction)
         preset = "realistic" if noisy else "none"
         if preset not in envs:
-            envs[preset] = gym.make(TASK_OF[config.category], obs_mode="none", split=config.split, depth_noise=preset)
+            envs[preset] = gym.make(task_id, obs_mode="none", split=config.split, depth_noise=preset)
         env = envs[preset]
         env.reset(seed=seed)
         base = env.unwrapped
         cap = base.capture()
-        pc = object_points(
-            cap.depth, cap.part_labels, cap.intrinsics, np.random.default_rng([seed, 6]), config.n_points
-        )
+        rng = np.random.default_rng([seed, POINTS_STREAM])
+        obs, labels = base.observe_labelled(capture=cap, n_points=config.n_points, rng=rng)
         gt = base.ground_truth().transformed(cap.extrinsics)
-        out["points"].append(pc.points)
-        out["labels"].append(pc.labels)
+        out["points"].append(np.asarray(obs.points, dtype=np.float32))
+        out["labels"].append(np.asarray(labels, dtype=np.int16))
         out["poses"].append(np.stack([p.pose for p in gt.parts]).astype(np.float32))
         out["extents"].append(np.stack([p.extents for p in gt.parts]).astype(np.float32))
         out["axes"].append(np.stack([j.axis for j in gt.joints]).astype(np.float32))
@@ -104,6 +113,7 @@ def _render_shard(config: GenConfig, shard: int) -> dict[str, np.ndarray]:
 
 
 def _write_shard(args: tuple[GenConfig, int, str]) -> int:
+    """Render and write one shard unless it exists (a pool job: config, shard, directory)."""
     config, shard, out = args
     path = Path(out) / f"shard_{shard:05d}.npz"
     if path.exists():
@@ -118,7 +128,17 @@ def _write_shard(args: tuple[GenConfig, int, str]) -> int:
 def generate(
     config: GenConfig, out: Path, workers: int = 2, on_shard: Callable[[int, int], None] | None = None
 ) -> None:
-    """Render the dataset into ``out`` with ``workers`` processes; resumes finished shards."""
+    """Render the dataset into ``out`` with ``workers`` processes; resumes finished shards.
+
+    Args:
+        config: The job.
+        out: Dataset directory; holds ``dataset.json`` (the job) and the shards.
+        workers: Rendering processes (<= 1: in this process).
+        on_shard: Called with (shards done, shards in all) after each shard.
+
+    Raises:
+        DataError: ``out`` holds another job's dataset.
+    """
     out.mkdir(parents=True, exist_ok=True)
     meta = out / "dataset.json"
     cfg = dataclasses.asdict(config)
@@ -143,8 +163,14 @@ def generate(
 
 
 def load_dataset(directory: Path) -> dict[str, np.ndarray]:
-    """All shards of a dataset concatenated: points (N, P, 3), labels (N, P), poses (N, K, 4, 4),
-    extents (N, K, 3), axes/pivots (N, J, 3), states (N, J), seeds (N,), noisy (N,)."""
+    """All shards of a dataset concatenated, for N samples of M points, P parts, J = P - 1 joints
+    (camera frame, metres): ``points`` (N, M, 3) float32, ``labels`` (N, M) int16 part index,
+    ``poses`` (N, P, 4, 4), ``extents`` (N, P, 3), ``axes`` and ``pivots`` (N, J, 3), ``states``
+    (N, J) (float32), ``seeds`` (N,) int, ``noisy`` (N,) bool.
+
+    Raises:
+        DataError: the directory holds no finished shard.
+    """
     shards = sorted(Path(directory).glob("shard_*.npz"))
     shards = [s for s in shards if not s.name.endswith(".tmp.npz")]
     if not shards:

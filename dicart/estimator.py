@@ -1,34 +1,105 @@
-"""DICArt as an apeloop estimator: ``--estimator dicart[:steps=100,hypotheses=1,reverse=flow,coupling=on,checkpoint=PATH]``."""
+"""DICArt as an apeloop estimator:
+``--estimator dicart[:steps=100,hypotheses=1,reverse=flow,coupling=on,checkpoint=PATH,seed=0]``.
+
+This module only translates between the data contract and the model: the observation's point
+cloud becomes the network's input, the decoded tokens and the kinematic heads become an
+:class:`~harness.contract.ArticulationEstimate` (:func:`to_estimate`). What a category is made
+of (its parts, root first, the joint type and the state limits) comes from its
+:class:`~harness.contract.CategorySpec`.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import torch
 
-from dicart.diffusion import DiscreteDiffusion
-from dicart.kinematics import couple, signed_angle
-from dicart.network import point_normals
-from dicart.tokenizer import PoseTokenizer
-from dicart.train import JOINT_KIND, CheckpointError, load_checkpoint
-from harness.builtin_estimators import DEFAULT_LAYOUT
-from harness.contract import ArticulationEstimate, Joint, Observation, Part
-from harness.estimator import Estimator, EstimatorError
-from harness.geometry import make_pose
+from dicart.checkpoint import TrainConfig
+from dicart.errors import DICArtError, DICArtEstimatorError
+from dicart.model import DICArtNet, DiscreteDiffusion, PoseTokenizer, couple, load_network, point_normals, signed_angle
+from harness.contract import CATEGORIES, ArticulationEstimate, CategorySpec, Estimator, Joint, Observation, Part
+from harness.contract.geometry import make_pose
 
 CHECKPOINT_DIR = Path(__file__).parent / "checkpoints"
-LIMITS = {"drawer": (0.0, 0.4), "laptop": (0.0, np.deg2rad(150.0))}
+"""The shipped checkpoints, ``<category>.pt``."""
 
 
 def mean_rotation(rotations: np.ndarray) -> np.ndarray:
-    """Chordal L2 mean (3, 3) of rotations (H, 3, 3): the projection of their sum onto SO(3)."""
+    """Chordal L2 mean (3, 3) of rotations (H, 3, 3): the projection of their sum onto SO(3),
+    the rotation nearest (Frobenius norm) to all of them together."""
     u, _, vt = np.linalg.svd(rotations.sum(axis=0))
     d = np.sign(np.linalg.det(u @ vt))
     return u @ np.diag([1.0, 1.0, d]) @ vt
+
+
+def to_estimate(
+    spec: CategorySpec,
+    rot: np.ndarray,
+    trans: np.ndarray,
+    kin: dict[str, np.ndarray],
+    centroid: np.ndarray,
+    axis_frame: str = "parent",
+    coupling: str = "on",
+) -> tuple[tuple[Part, ...], tuple[Joint, ...]]:
+    """Parts and joints (camera frame) of H decoded hypotheses.
+
+    Every part's pose is the mean of its hypotheses: :func:`mean_rotation` of the rotations,
+    the mean translation, plus the centroid. A joint's axis is the axis head's (turned by the
+    parent's rotation for ``axis_frame="parent"``), its pivot the pivot head's plus the
+    centroid; its state is the slide head's (prismatic) or the signed angle of the motion axis
+    (made perpendicular to the axis) from the rest direction (revolute). With ``coupling="on"``
+    a child's pose is :func:`~dicart.model.kinematics.couple` of the parent pose and its joint
+    (prismatic: the parent's rotation; translation t_parent + R_parent (state u_parent +
+    rest_offset)); with ``"off"`` it is the child's own diffused pose.
+
+    Args:
+        spec: The category.
+        rot: (H, P, 3, 3) part rotations per hypothesis.
+        trans: (H, P, 3) part translations relative to the centroid, metres.
+        kin: The kinematic heads per hypothesis (:meth:`DICArtNet.kinematics`): ``axis``,
+            ``pivot`` (relative to the centroid), ``motion``, ``rest_dir``, ``rest_offset``
+            (H, J, 3); ``slide`` (H, J); ``extents`` (H, P, 3); averaged over hypotheses.
+        centroid: (3,) the cloud's centroid, camera frame, metres.
+        axis_frame: Frame of the axis head, ``parent`` or ``camera``.
+        coupling: ``on`` or ``off``.
+
+    Returns:
+        The parts (root first) and the joints, in the category's order.
+    """
+    kin = {k: v.mean(axis=0) for k, v in kin.items()}  # (J, ...) averaged over hypotheses
+    names, kind = spec.parts, spec.joint_type
+    poses = [make_pose(mean_rotation(rot[:, p]), trans[:, p].mean(axis=0) + centroid) for p in range(len(names))]
+    joints, parts = [], [Part(names[0], poses[0], kin["extents"][0])]
+    for j, child in enumerate(names[1:]):
+        u = kin["axis"][j]
+        if axis_frame == "parent":  # the head predicts the direction in the parent's frame
+            u = poses[0][:3, :3] @ u
+        u = u / np.linalg.norm(u)
+        q = kin["pivot"][j] + centroid
+        if kind == "revolute":
+            b = kin["motion"][j] - (kin["motion"][j] @ u) * u
+            state = signed_angle(poses[0][:3, :3] @ kin["rest_dir"][j], b / max(np.linalg.norm(b), 1e-9), u)
+        else:
+            state = float(kin["slide"][j])
+        child_pose = couple(poses[0], kind, u, q, state, kin["rest_offset"][j]) if coupling == "on" else poses[j + 1]
+        parts.append(Part(child, child_pose, kin["extents"][j + 1]))
+        joints.append(Joint(names[0], child, kind, u, q, state, np.array(spec.joint_limits)))
+    return tuple(parts), tuple(joints)
+
+
+@dataclasses.dataclass(frozen=True)
+class LoadedModel:
+    """A category's network (in eval mode) with its training configuration, tokenizer and
+    diffusion process."""
+
+    net: DICArtNet
+    config: TrainConfig
+    tokenizer: PoseTokenizer
+    diffusion: DiscreteDiffusion
 
 
 def _sha256(path: Path) -> str:
@@ -40,11 +111,15 @@ class DICArtEstimator(Estimator):
 
     Args:
         checkpoint: Model file; default ``dicart/checkpoints/<category>.pt``.
-        steps: Reverse diffusion steps (<= T).
+        steps: Reverse diffusion steps (at most the checkpoint's T).
         hypotheses: Samples per observation, aggregated (rotation mean on SO(3), mean translation).
         reverse: ``flow`` (the flow decider) or ``vanilla`` (D3PM posterior step).
         coupling: ``on`` (children from parent pose + joint) or ``off`` (independent parts).
         seed: Mixed with the episode seed.
+
+    Raises:
+        DICArtEstimatorError: an option out of range (here), or an unusable checkpoint, an
+            unknown category or an empty cloud (in :meth:`estimate`).
     """
 
     def __init__(
@@ -57,85 +132,72 @@ class DICArtEstimator(Estimator):
         seed: int = 0,
     ) -> None:
         if reverse not in ("flow", "vanilla"):
-            raise EstimatorError(f"dicart: reverse must be 'flow' or 'vanilla', got {reverse!r}")
+            raise DICArtEstimatorError(f"dicart: reverse must be 'flow' or 'vanilla', got {reverse!r}")
         if coupling not in ("on", "off"):
-            raise EstimatorError(f"dicart: coupling must be 'on' or 'off', got {coupling!r}")
+            raise DICArtEstimatorError(f"dicart: coupling must be 'on' or 'off', got {coupling!r}")
         if steps < 1 or hypotheses < 1:
-            raise EstimatorError("dicart: steps and hypotheses must be >= 1")
+            raise DICArtEstimatorError("dicart: steps and hypotheses must be >= 1")
         self.checkpoint, self.steps, self.hypotheses = checkpoint, int(steps), int(hypotheses)
         self.reverse, self.coupling, self.seed = reverse, coupling, int(seed)
         paths = [Path(checkpoint)] if checkpoint else sorted(CHECKPOINT_DIR.glob("*.pt"))
         # provenance: which weights produced a run's estimates
         self.checkpoint_sha256 = ",".join(f"{p.name}={_sha256(p)[:16]}" for p in paths if p.is_file())
-        self._models: dict[str, Any] = {}
+        self._models: dict[str, LoadedModel] = {}
         self._gen = torch.Generator().manual_seed(self.seed)
 
     def reset(self, seed: int) -> None:
         self._gen = torch.Generator().manual_seed(self.seed * 1_000_003 + seed)
 
-    def _model(self, category: str) -> Any:
-        if category not in self._models:
-            path = Path(self.checkpoint) if self.checkpoint else CHECKPOINT_DIR / f"{category}.pt"
+    def _model(self, spec: CategorySpec) -> LoadedModel:
+        """The category's model, loaded on first use."""
+        if spec.name not in self._models:
+            path = Path(self.checkpoint) if self.checkpoint else CHECKPOINT_DIR / f"{spec.name}.pt"
             try:
-                net, cfg, _ = load_checkpoint(path)
-            except CheckpointError as exc:
-                raise EstimatorError(f"dicart: {exc}; train one with `apeloop train --category {category}`") from exc
-            if cfg.category != category:
-                raise EstimatorError(f"dicart: {path} is a {cfg.category!r} model, the observation is a {category!r}")
+                net, ckpt = load_network(path, spec.name)
+            except DICArtError as exc:
+                raise DICArtEstimatorError(
+                    f"dicart: {exc}; train one with `apeloop train --category {spec.name}`"
+                ) from exc
+            if net.config.n_parts != len(spec.parts):
+                raise DICArtEstimatorError(
+                    f"dicart: {path} estimates {net.config.n_parts} parts, a {spec.name} has {len(spec.parts)}"
+                )
             net.eval()
-            self._models[category] = (
+            cfg = ckpt.train
+            self._models[spec.name] = LoadedModel(
                 net,
                 cfg,
                 PoseTokenizer(cfg.bins, cfg.trans_range),
                 DiscreteDiffusion(cfg.bins, cfg.steps, cfg.uniform_mix),
             )
-        return self._models[category]
+        return self._models[spec.name]
 
     @torch.no_grad()
     def estimate(self, obs: Observation) -> ArticulationEstimate:
         t0 = time.perf_counter()
-        net, cfg, tok, diffusion = self._model(obs.category)
+        if obs.category not in CATEGORIES:
+            raise DICArtEstimatorError(f"dicart: unknown category {obs.category!r}; known: {CATEGORIES.names()}")
+        spec: CategorySpec = CATEGORIES.get(obs.category)
+        m = self._model(spec)
+        net, h = m.net, self.hypotheses
         pts = np.asarray(obs.points, dtype=np.float64)
         if len(pts) == 0:
-            raise EstimatorError("dicart: empty point cloud")
+            raise DICArtEstimatorError("dicart: empty point cloud")
         centroid = pts.mean(axis=0)
-        x = torch.tensor(pts - centroid, dtype=torch.float32)[None].expand(self.hypotheses, -1, -1)  # (H, N, 3)
+        x = torch.tensor(pts - centroid, dtype=torch.float32)[None].expand(h, -1, -1)  # (H, N, 3)
         normals = point_normals(torch.tensor(pts, dtype=torch.float32)[None]) if net.config.normals else None
-        memory, g = net.encode(x, None if normals is None else normals.expand(self.hypotheses, -1, -1))
-        _, probs = diffusion.sample(
+        memory, g = net.encode(x, None if normals is None else normals.expand(h, -1, -1))
+        _, probs = m.diffusion.sample(
             lambda xt, t: net.denoise(xt, t, memory, g),
-            self.hypotheses,
-            net.config.n_tokens,
+            h,
+            net.n_tokens,
             self.reverse,
-            min(self.steps, cfg.steps),
+            min(self.steps, m.config.steps),
             self._gen,
         )
-        rot, trans = tok.decode_probs(probs.numpy())  # (H, P, 3, 3), (H, P, 3)
-        kin = {k: v.numpy().mean(axis=0) for k, v in net.kinematics(g).items()}  # (J, ...) averaged over hypotheses
-        names, _ = DEFAULT_LAYOUT[obs.category]
-        kind = JOINT_KIND[obs.category]
-        poses = [make_pose(mean_rotation(rot[:, p]), trans[:, p].mean(axis=0) + centroid) for p in range(len(names))]
-        joints, parts = [], [Part(names[0], poses[0], kin["extents"][0])]
-        for j, child in enumerate(names[1:]):
-            u = kin["axis"][j]
-            if net.config.axis_frame == "parent":  # the head predicts the direction in the parent's frame
-                u = poses[0][:3, :3] @ u
-            u = u / np.linalg.norm(u)
-            q = kin["pivot"][j] + centroid
-            if kind == "revolute":
-                b = kin["motion"][j] - (kin["motion"][j] @ u) * u
-                state = signed_angle(poses[0][:3, :3] @ kin["rest_dir"][j], b / max(np.linalg.norm(b), 1e-9), u)
-            else:
-                state = float(kin["slide"][j])
-            child_pose = (
-                couple(poses[0], kind, u, q, state, kin["rest_offset"][j]) if self.coupling == "on" else poses[j + 1]
-            )
-            parts.append(Part(child, child_pose, kin["extents"][j + 1]))
-            lo, hi = LIMITS[obs.category]
-            joints.append(Joint(names[0], child, kind, u, q, state, np.array([lo, hi])))
+        rot, trans = m.tokenizer.decode_probs(probs.numpy())  # (H, P, 3, 3), (H, P, 3)
+        kin = {k: v.numpy() for k, v in net.kinematics(g).items()}  # (H, J, ...)
+        parts, joints = to_estimate(spec, rot, trans, kin, centroid, net.config.axis_frame, self.coupling)
         return ArticulationEstimate(
-            obs.category,
-            tuple(parts),
-            tuple(joints),
-            {"latency_s": time.perf_counter() - t0, "hypotheses": self.hypotheses},
+            obs.category, parts, joints, {"latency_s": time.perf_counter() - t0, "hypotheses": h}
         )

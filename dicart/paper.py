@@ -10,6 +10,9 @@ from __future__ import annotations
 
 from typing import Any
 
+from harness.contract import CATEGORIES
+from harness.eval.records import MetricSummary, RunSummary
+
 PAPER_ARTIMAGE: dict[str, dict[str, list[float]]] = {
     "drawer": {
         "rotation_deg": [1.7, 1.7, 1.7, 1.7],
@@ -23,48 +26,50 @@ PAPER_ARTIMAGE: dict[str, dict[str, list[float]]] = {
         "axis_distance_m": [0.04],
     },
 }
-CATEGORY_OF_TASK = {"OpenDrawer-v1": "drawer", "OpenLaptop-v1": "laptop"}
 
 
-def _row(name: str, kind: str, stats: dict[str, Any], paper: float) -> dict[str, Any]:
-    mean, median = stats["mean"], stats["median"]
+def _category_of_task(task: str) -> str | None:
+    return next((n for n in CATEGORIES.names() if CATEGORIES.get(n).task_id == task), None)
+
+
+def _row(name: str, kind: str, stats: MetricSummary, paper: float) -> dict[str, Any]:
     return {
         "item": name,
         "error": kind,
-        "mean": mean,
-        "median": median,
-        "failed": stats["failed"],
+        "mean": stats.mean,
+        "median": stats.median,
+        "failed": stats.failed,
         "paper_mean": paper,
-        "meets": mean is not None and stats["failed"] == 0 and mean <= paper,
+        "meets": stats.mean is not None and stats.failed == 0 and stats.mean <= paper,
     }
 
 
-def compare_to_paper(summary: dict[str, Any]) -> list[dict[str, Any]]:
+def compare_to_paper(summary: RunSummary) -> list[dict[str, Any]]:
     """Rows (part or joint, error kind, mean, median, paper mean, meets) for one run's summary;
     empty when the paper has no numbers for the run's category."""
-    category = CATEGORY_OF_TASK.get(summary["task"])
-    if category is None:
+    category = _category_of_task(summary.task)
+    if category not in PAPER_ARTIMAGE:
         return []
     paper = PAPER_ARTIMAGE[category]
     rows = []
-    for i, (part, v) in enumerate(summary["per_part"].items()):
+    for i, (part, v) in enumerate(summary.per_part.items()):
         rows.append(_row(part, "rotation (deg)", v["rotation_error_deg"], paper["rotation_deg"][i]))
         rows.append(_row(part, "translation (m)", v["translation_error_m"], paper["translation_m"][i]))
-    for i, (joint, v) in enumerate(summary["per_joint"].items()):
+    for i, (joint, v) in enumerate(summary.per_joint.items()):
         rows.append(_row(joint, "axis angle (deg)", v["axis_angle_error_deg"], paper["axis_deg"][i]))
         if "axis_distance_m" in paper:
             rows.append(_row(joint, "axis distance (m)", v["axis_distance_error_m"], paper["axis_distance_m"][i]))
     return rows
 
 
-def to_markdown(summary: dict[str, Any], rows: list[dict[str, Any]]) -> str:
+def to_markdown(summary: RunSummary, rows: list[dict[str, Any]]) -> str:
     """One run's rows as a markdown table."""
 
     def f(x: float | None) -> str:
         return "inf" if x is None else f"{x:.4g}"
 
     lines = [
-        f"### {summary['task']} · {summary['estimator']} ({summary['episodes']} episodes)",
+        f"### {summary.task} · {summary.estimator} ({summary.episodes} episodes)",
         "",
         "| part / joint | error | mean | median | failed | paper (ArtImage mean) | at least as good |",
         "|---|---|---|---|---|---|---|",

@@ -1,5 +1,11 @@
-"""apeloop harness: the data contract every package speaks, and the ``apeloop`` command line."""
+"""apeloop's harness, in layers that only import downwards:
 
-from harness.contract import ArticulationEstimate, ContractError, Goal, Joint, Observation, Part
-
-__all__ = ["ArticulationEstimate", "ContractError", "Goal", "Joint", "Observation", "Part"]
+- :mod:`harness.contract`: the data contract every package speaks (types, categories, the
+  estimator and policy protocols, registries); numpy and scipy only.
+- :mod:`harness.metrics`: pose errors and statistics, pure functions.
+- :mod:`harness.eval`: the orchestration layer: configuration, episodes, workers, records and
+  runs; it finds tasks, policies and estimators by name through the registries.
+- :mod:`harness.analysis`: reports, paired comparisons, the regression gate, tolerance sweeps.
+- :mod:`harness.cli`: the ``apeloop`` command line, a thin host over the layers above and the
+  commands other packages register.
+"""

@@ -1,8 +1,9 @@
 """The scripted grasp-and-pull policy: an estimate in, joint targets out.
 
-The policy sees the estimated articulation (world frame), the target part and the robot's joint
-state and base pose, never ground truth. It plans a whole episode up front as joint-space
-segments solved with mink IK, then the runner plays them:
+The policy sees the estimated articulation (world frame), the goal and the robot's state, never
+ground truth. It plans a whole episode up front as joint-space segments solved with mink IK
+(:meth:`GraspPullPolicy.start`), then plays them one control step at a time
+(:meth:`GraspPullPolicy.act`):
 
 - **prismatic** (drawers): the handle is taken to be centred on the +x face of the part's
   amodal box. Approach along the face normal from ``pregrasp_distance`` in 1 cm steps with the
@@ -12,33 +13,37 @@ segments solved with mink IK, then the runner plays them:
   and push it along an arc about the estimated hinge (axis through its pivot) up to
   ``lid_target_deg`` beyond which the task counts as done.
 
-Each failure is classified (:data:`FAILURE_CLASSES`).
+Each failed episode gets one of :data:`FAILURE_CLASSES`:
+
+- ``no_ik_solution``: no approach the strategy allows has an IK solution (nothing moved);
+- ``collision``: the hand ended more than 3 cm from the grasp point it was sent to (something
+  blocked it);
+- ``missed_grasp``: drawers: the fingers closed on nothing (gap under 2 mm after closing);
+  lids: the lid moved less than 5 degrees;
+- ``grasp_slipped``: drawers: the fingers held the handle after closing, then lost it while
+  pulling;
+- ``timeout``: anything else that did not open the part in time.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
-from harness.contract import ArticulationEstimate
-from harness.geometry import FloatArray, axis_angle_matrix, invert_pose, make_pose
+from harness.contract import ArticulationEstimate, Goal, Outcome, Policy, PolicyError, RobotState
+from harness.contract.geometry import FloatArray, axis_angle_matrix, invert_pose, make_pose
 from policies.ik import PandaIk
 
-FAILURE_CLASSES: tuple[str, ...] = (
-    "no_ik_solution",
-    "collision",
-    "missed_grasp",
-    "grasp_slipped",
-    "timeout",
-    "estimator_failure",
-)
+FAILURE_CLASSES: tuple[str, ...] = ("no_ik_solution", "collision", "missed_grasp", "grasp_slipped", "timeout")
 GRIPPER_OPEN, GRIPPER_HALF, GRIPPER_CLOSED = 1.0, 0.4, -1.0  # normalised pd_joint_pos gripper actions
-
-
-class PolicyError(RuntimeError):
-    """The policy cannot plan for this input."""
+GRASP_MISS_GAP = 0.002  # m: a finger gap below this after closing holds nothing
+GRASP_HOLD_GAP = 0.003  # m: a gap above this after closing holds the handle
+COLLISION_DISTANCE = 0.03  # m: the hand this far from its grasp point was blocked
+LID_MOVED_DEG = 5.0  # a lid moved less than this was never caught
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,12 +110,92 @@ def _hold(
     return [Segment(q, gripper, steps, phase, p) for q, p in zip(qs, points, strict=True)]
 
 
-class GraspPullPolicy:
-    """Plans grasp-and-pull (drawers) and push-along-the-arc (lids) episodes from an estimate."""
+class GraspPullPolicy(Policy):
+    """Plans grasp-and-pull (drawers) and push-along-the-arc (lids) episodes from an estimate,
+    then plays the plan and classifies the outcome.
 
-    def __init__(self, config: PolicyConfig | None = None) -> None:
-        self.config = config or PolicyConfig()
+    Args:
+        config: The policy's constants; or give any :class:`PolicyConfig` field as a keyword
+            (``--policy grasp-pull:pull_distance=0.25``).
+    """
+
+    failure_classes = FAILURE_CLASSES
+    control_mode = "pd_joint_pos"
+
+    def __init__(self, config: PolicyConfig | None = None, **overrides: Any) -> None:
+        self.config = dataclasses.replace(config or PolicyConfig(), **overrides)
         self.ik = PandaIk(posture_cost=1e-4)
+        self._plan: Plan | None = None
+
+    # ------------------------------------------------------------------ the Policy protocol
+    def start(self, estimate: ArticulationEstimate, goal: Goal, robot: RobotState) -> dict[str, Any]:
+        """Plan the episode (see :meth:`plan`); returns the plan for the record."""
+        self._plan = None
+        plan = self.plan(estimate, goal.target_part, robot.arm, robot.base_pose)
+        self._plan, self._seg, self._left, self._done = plan, -1, 0, False
+        self._grasp_error: float | None = None
+        self._gap_after_grasp: float | None = None
+        self._slipped = False
+        return {
+            "strategy": plan.strategy,
+            "tilt_deg": plan.tilt_deg,
+            "grasp_point": plan.grasp_point.tolist(),
+            "waypoints": plan.waypoints().tolist(),
+        }
+
+    def act(self, robot: RobotState) -> NDArray[np.float32] | None:
+        """Hold each segment's joint target for its steps; ``None`` after the last one."""
+        if self._plan is None or self._done:
+            return None
+        segments = self._plan.segments
+        while self._left == 0:
+            if self._seg >= 0:
+                self._end_segment(segments[self._seg], robot)
+            self._seg += 1
+            if self._seg >= len(segments):
+                self._done = True
+                return None
+            self._left = segments[self._seg].steps
+        self._left -= 1
+        seg = segments[self._seg]
+        return np.r_[seg.qpos_arm, seg.gripper].astype(np.float32)
+
+    def stop(self, robot: RobotState) -> None:
+        """The episode ended inside a segment: judge that segment as if it had finished."""
+        if self._plan is not None and not self._done and self._seg >= 0:
+            self._end_segment(self._plan.segments[self._seg], robot)
+        self._done = True
+
+    def _end_segment(self, seg: Segment, robot: RobotState) -> None:
+        plan = self._plan
+        assert plan is not None
+        if seg.phase == "approach" and self._grasp_error is None and np.allclose(seg.tcp, plan.grasp_point):
+            self._grasp_error = float(np.linalg.norm(robot.tcp - plan.grasp_point))
+        if seg.phase == "grasp":
+            self._gap_after_grasp = robot.finger_gap
+        held = self._gap_after_grasp is not None and self._gap_after_grasp > GRASP_HOLD_GAP
+        if seg.phase == "pull" and plan.strategy == "pull" and held and robot.finger_gap < GRASP_MISS_GAP:
+            self._slipped = True
+
+    def outcome(self, success: bool, progress: Sequence[float]) -> Outcome:
+        """The failure class (see the module docstring) and the grasp tracking error."""
+        if self._plan is None:
+            raise PolicyError("outcome() before start()", failure="no_ik_solution")
+        diagnostics = {"grasp_tracking_error_m": self._grasp_error}
+        if success:
+            return Outcome(None, diagnostics)
+        if self._grasp_error is not None and self._grasp_error > COLLISION_DISTANCE:
+            return Outcome("collision", diagnostics)
+        if self._plan.strategy == "pull":
+            if self._gap_after_grasp is not None and self._gap_after_grasp < GRASP_MISS_GAP:
+                return Outcome("missed_grasp", diagnostics)
+            if self._slipped:
+                return Outcome("grasp_slipped", diagnostics)
+        elif max(progress, default=0.0) < np.deg2rad(LID_MOVED_DEG):
+            return Outcome("missed_grasp", diagnostics)
+        return Outcome("timeout", diagnostics)
+
+    # ------------------------------------------------------------------ planning
 
     def _chain(self, q: FloatArray, base_inv: FloatArray, poses: Sequence[FloatArray]) -> list[FloatArray] | None:
         qs = []
@@ -170,7 +255,8 @@ class GraspPullPolicy:
                 segs += _hold(qs[10:], pull, GRIPPER_CLOSED, c.pull_steps, "pull")
                 return Plan(tuple(segs), grasp, "pull", tilt)
         raise PolicyError(
-            f"no IK solution to grasp {target!r} at {np.round(grasp, 3).tolist()} for tilts {c.tilts_deg}"
+            f"no IK solution to grasp {target!r} at {np.round(grasp, 3).tolist()} for tilts {c.tilts_deg}",
+            failure="no_ik_solution",
         )
 
     def _plan_push_arc(self, est: ArticulationEstimate, target: str, q0: FloatArray, base: FloatArray) -> Plan:
@@ -212,4 +298,7 @@ class GraspPullPolicy:
             segs += _hold(qs[1 : n_pre + 1], points[1 : n_pre + 1], GRIPPER_CLOSED, c.approach_steps, "approach")
             segs += _hold(qs[n_pre + 1 :], arc, GRIPPER_CLOSED, c.pull_steps, "pull")
             return Plan(tuple(segs), contact, "push_arc", c.lid_tilt_deg)
-        raise PolicyError(f"no IK solution to push {target!r} at {np.round(contact, 3).tolist()} along its arc")
+        raise PolicyError(
+            f"no IK solution to push {target!r} at {np.round(contact, 3).tolist()} along its arc",
+            failure="no_ik_solution",
+        )

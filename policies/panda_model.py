@@ -15,12 +15,14 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from harness.contract import ApeloopError
+
 TCP_FRAME = "panda_hand_tcp"
 ARM_JOINTS: tuple[str, ...] = tuple(f"panda_joint{i}" for i in range(1, 8))
 FINGER_JOINTS: tuple[str, ...] = ("panda_finger_joint1", "panda_finger_joint2")
 
 
-class PandaModelError(RuntimeError):
+class PandaModelError(ApeloopError, RuntimeError):
     """ManiSkill's Panda description is missing or MuJoCo cannot compile it."""
 
 

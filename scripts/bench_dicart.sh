@@ -5,17 +5,19 @@
 #   - pose accuracy beside the paper's ArtImage numbers (apeloop accuracy);
 #   - paired comparisons per task and the report;
 #   - estimate latency at 100 reverse steps, one hypothesis, and its share of an episode.
-# Resumable like every apeloop eval. Environment: EPISODES (100), TASKS (both), WORKERS (2),
-# OUT (runs/bench-dicart).
+# Resumable like every apeloop eval. Environment: EPISODES (100), CATEGORIES (drawer laptop),
+# WORKERS (2), OUT (runs/bench-dicart).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 EPISODES=${EPISODES:-100}
-TASKS=${TASKS:-"OpenDrawer-v1 OpenLaptop-v1"}
+CATEGORIES=${CATEGORIES:-"drawer laptop"}
 WORKERS=${WORKERS:-2}
 OUT=${OUT:-runs/bench-dicart}
 mkdir -p "$OUT"
-for task in $TASKS; do
+for category in $CATEGORIES; do
+  task=$(.venv/bin/apeloop list categories | awk -v c="$category" '$1 == c {print $2}')
+  [ -n "$task" ] || { echo "unknown category $category" >&2; exit 2; }
   dirs=()
   for estimator in oracle dicart dicart:reverse=vanilla dicart:coupling=off; do
     name="$task-${estimator//[:=,]/-}"
@@ -24,7 +26,6 @@ for task in $TASKS; do
     dirs+=("$OUT/$name")
   done
   .venv/bin/apeloop compare "${dirs[@]}" --json "$OUT/compare-$task.json" | tee "$OUT/compare-$task.md"
-  category=$([ "$task" = OpenDrawer-v1 ] && echo drawer || echo laptop)
   .venv/bin/apeloop bench-dicart --category "$category" --steps 100 --hypotheses 1 --repeats 20 --episodes 10 \
     --threads "$WORKERS" --json "$OUT/latency-$category.json"
 done

@@ -1,33 +1,41 @@
 """The shared machinery of apeloop's articulated-object tasks.
 
 :class:`ArticulatedTaskEnv` puts a Panda on a table in front of one articulated object, seen by
-one depth camera. Subclasses name the category, draw the joint states and the target part, and
-define success. Every random choice comes from the episode seed: the instance (from a split),
-its pose on the table, its joint states, the camera jitter and the target part.
+one depth camera (:mod:`tasks.sensing`). Subclasses name the category, draw the joint states and
+the target part, and define success. Every random choice comes from the episode seed: the
+instance (from a split), its pose on the table, its joint states, the camera jitter and the
+target part.
+
+Besides the Gymnasium API, a task offers the harness what an episode needs: the estimator's
+:class:`~harness.contract.Observation` (:meth:`ArticulatedTaskEnv.observe`), the policy's
+:class:`~harness.contract.RobotState` (:meth:`ArticulatedTaskEnv.robot_state`), the goal, the
+ground truth and the visible ratio of every part.
 """
 
 from __future__ import annotations
 
-import dataclasses
+import os
 from typing import Any, ClassVar
 
 import numpy as np
 import sapien
 import torch
 from mani_skill.agents.robots import Panda
-from mani_skill.envs.sapien_env import BaseEnv
 from mani_skill.sensors.camera import CameraConfig
 from mani_skill.utils import sapien_utils
 from mani_skill.utils.structs.types import SimConfig
 
-from harness.contract import ArticulationEstimate, Joint, Part
-from harness.geometry import FloatArray, invert_pose, make_pose, pose_from_wxyz, rot_z
+from harness.contract import ArticulationEstimate, CategorySpec, Goal, Joint, Observation, Part, RobotState
+from harness.contract.geometry import FloatArray, invert_pose, make_pose, pose_from_wxyz, rot_z
 from tasks.assets.asset import Asset, ProceduralAsset
 from tasks.assets.build import to_sapien_pose
 from tasks.assets.splits import SPLIT_SIZE, make_instance
-from tasks.noise import DepthNoise, make_depth_noise
+from tasks.assets.urdf import UrdfAsset, UrdfError, load_urdf_asset
+from tasks.errors import TaskError
+from tasks.noise import make_depth_noise
+from tasks.points import DEFAULT_POINTS, object_points, visible_ratios
+from tasks.sensing import CAMERA, CameraTaskEnv, Capture
 
-CAMERA = "depth_camera"
 # The Panda stands on a pedestal 0.35 m below the table top, just off the table's near edge:
 # from there its hand points horizontally at handles 0.15-0.55 m above the table.
 ROBOT_BASE = np.array([-0.615, 0.0, -0.35])
@@ -36,39 +44,34 @@ ROBOT_BASE = np.array([-0.615, 0.0, -0.35])
 PANDA_REST = np.array([0.0, -0.609, 0.0, -1.795, 0.0, 1.186, np.pi / 4, 0.04, 0.04])
 TABLE_HALF = np.array([0.625, 0.9, 0.02])
 TABLE_CENTRE_X = 0.175  # the table spans x in [-0.45, 0.8]; the robot stands off its near edge
+OBSERVATION_STREAM = 17  # the episode-seed stream that resamples the estimator's point cloud
 
 
-class TaskError(ValueError):
-    """A task was configured with a value it cannot use."""
+class ArticulatedTaskEnv(CameraTaskEnv):
+    """Base class; see :class:`tasks.open_drawer.OpenDrawerEnv` for a task card.
 
+    Args:
+        split: Instance split the procedural objects come from (``train``, ``val``, ``test``).
+        instance: A fixed instance index of the split (every episode the same object).
+        asset: A fixed object: an :class:`~tasks.assets.asset.Asset`, or the directory of a
+            user URDF asset (see :mod:`tasks.assets.urdf`).
+        depth_noise: Depth-noise preset (:mod:`tasks.noise`).
+        camera_width: Depth camera width, pixels.
+        camera_height: Depth camera height, pixels.
+        robot_uids: Only ``panda``.
+        robot_init_qpos_noise: Standard deviation of the arm's start joints, rad.
+        reconfiguration_freq: ManiSkill's; default: a new object every episode unless fixed.
+        **kwargs: ManiSkill's ``BaseEnv`` options (``obs_mode``, ``control_mode``,
+            ``render_mode``...); ``num_envs`` must be 1.
 
-@dataclasses.dataclass(frozen=True)
-class Capture:
-    """One rendered depth frame with everything the harness derives observations from.
-
-    Attributes:
-        depth: (H, W) float32 metres along the optical axis; 0 where nothing was hit.
-        part_labels: (H, W) int16 index into the asset's part names; -1 off the object.
-        intrinsics: (3, 3) OpenCV camera matrix.
-        extrinsics: (4, 4) world-to-camera, OpenCV convention.
+    Raises:
+        TaskError: an unknown split, an instance outside it, an asset of another category,
+            an unknown noise preset or ``num_envs != 1``.
     """
 
-    depth: np.ndarray
-    part_labels: np.ndarray
-    intrinsics: FloatArray
-    extrinsics: FloatArray
-
-    @property
-    def mask(self) -> np.ndarray:
-        """(H, W) bool object mask."""
-        return self.part_labels >= 0
-
-
-class ArticulatedTaskEnv(BaseEnv):
-    """Base class; see :class:`tasks.open_drawer.OpenDrawerEnv` for a task card."""
-
     SUPPORTED_ROBOTS: ClassVar[list[str]] = ["panda"]
-    CATEGORY: ClassVar[str] = ""
+    category: ClassVar[CategorySpec]
+    """The object category the task evaluates (parts, joint type, task id)."""
     CAMERA_EYE: ClassVar[tuple[float, float, float]] = (0.8, 0.45, 0.5)
     """Nominal camera position in the root part's canonical frame, metres (looks at its centre)."""
     success_amount: float = 1.0
@@ -79,7 +82,7 @@ class ArticulatedTaskEnv(BaseEnv):
         *args: Any,
         split: str = "test",
         instance: int | None = None,
-        asset: Asset | None = None,
+        asset: Asset | str | os.PathLike[str] | None = None,
         depth_noise: str = "none",
         camera_width: int = 320,
         camera_height: int = 240,
@@ -92,12 +95,16 @@ class ArticulatedTaskEnv(BaseEnv):
             raise TaskError(f"unknown split {split!r}; choose one of {sorted(SPLIT_SIZE)}")
         if instance is not None and not 0 <= instance < SPLIT_SIZE[split]:
             raise TaskError(f"instance {instance} outside split {split!r} (0..{SPLIT_SIZE[split] - 1})")
-        if asset is not None and asset.category != self.CATEGORY:
-            raise TaskError(f"asset {asset.instance_id!r} is a {asset.category!r}; this task needs a {self.CATEGORY!r}")
+        if isinstance(asset, str | os.PathLike):
+            asset = self._load_user_asset(asset)
+        if asset is not None and asset.category != self.category.name:
+            raise TaskError(
+                f"asset {asset.instance_id!r} is a {asset.category!r}; this task needs a {self.category.name!r}"
+            )
         self.split = split
         self.instance = instance
         self.fixed_asset = asset
-        self.noise: DepthNoise = make_depth_noise(depth_noise)
+        self.noise = make_depth_noise(depth_noise)
         self.camera_size = (int(camera_width), int(camera_height))
         self.robot_init_qpos_noise = robot_init_qpos_noise
         self.asset: Asset
@@ -115,16 +122,38 @@ class ArticulatedTaskEnv(BaseEnv):
             reconfiguration_freq = 0 if (asset is not None or instance is not None) else 1
         super().__init__(*args, robot_uids=robot_uids, reconfiguration_freq=reconfiguration_freq, **kwargs)
 
+    @classmethod
+    def check_asset(cls, path: str | os.PathLike[str]) -> None:
+        """Check, without building an environment, that this task can use a user asset.
+
+        Args:
+            path: Directory of a URDF asset (see :mod:`tasks.assets.urdf`).
+
+        Raises:
+            UrdfError: (a :class:`TaskError`) the asset cannot be loaded or is of another
+                category; the one-line message names the file.
+        """
+        cls._load_user_asset(path)
+
+    @classmethod
+    def _load_user_asset(cls, path: str | os.PathLike[str]) -> UrdfAsset:
+        try:
+            asset = load_urdf_asset(path)
+        except UrdfError as exc:
+            if "\n" not in str(exc):
+                raise
+            raise UrdfError(" ".join(str(exc).split())) from exc  # one line, for the command line
+        if asset.category != cls.category.name:
+            raise UrdfError(
+                f"{path}: the asset is a {asset.category!r} ('category' of its mapping file); "
+                f"{cls.category.task_id} needs a {cls.category.name!r}"
+            )
+        return asset
+
     # ------------------------------------------------------------------ configuration
     @property
     def _default_sim_config(self) -> SimConfig:
         return SimConfig(sim_freq=100, control_freq=20)
-
-    @property
-    def _default_sensor_configs(self) -> list[CameraConfig]:
-        pose = sapien_utils.look_at(eye=[-0.25, 0.45, 0.75], target=[0.2, 0.0, 0.15])
-        w, h = self.camera_size
-        return [CameraConfig(CAMERA, pose=pose, width=w, height=h, fov=np.deg2rad(55), near=0.05, far=3.0)]
 
     @property
     def _default_human_render_camera_configs(self) -> CameraConfig:
@@ -145,7 +174,7 @@ class ArticulatedTaskEnv(BaseEnv):
         index = self.instance
         if index is None:
             index = episode_instance(int(self._episode_seed[0]), self.split)
-        return ProceduralAsset(make_instance(self.CATEGORY, self.split, index))
+        return ProceduralAsset(make_instance(self.category.name, self.split, index))
 
     def _load_scene(self, options: dict[str, Any]) -> None:
         tb = self.scene.create_actor_builder()
@@ -222,6 +251,25 @@ class ArticulatedTaskEnv(BaseEnv):
         i = self._joint_index[self.target_part]
         return float(self.joint_states()[i] - self._initial_state[i])
 
+    @property
+    def instance_id(self) -> str:
+        """Stable identifier of the episode's object (``drawer/test/17``, ``urdf/<dir>``)."""
+        return self.asset.instance_id
+
+    @property
+    def goal(self) -> Goal:
+        """The episode's goal: open the target part by the task's success amount (m or rad)."""
+        return Goal(self.target_part, self.success_amount)
+
+    def robot_state(self) -> RobotState:
+        """What a policy may read of the robot now: qpos (9,), TCP position (3,) and base pose
+        (4, 4), world frame."""
+        robot = self.agent.robot
+        qpos = robot.get_qpos()[0].cpu().numpy().astype(np.float64)
+        tcp = self.agent.tcp.pose.p[0].cpu().numpy().astype(np.float64)
+        base_pose = pose_from_wxyz(robot.pose.p[0].cpu().numpy(), robot.pose.q[0].cpu().numpy())
+        return RobotState(qpos, tcp, base_pose)
+
     @staticmethod
     def _world_pose(pose: Any) -> np.ndarray:
         """(4, 4) of a SAPIEN pose (CPU simulation: read straight from PhysX, which is two orders
@@ -250,75 +298,48 @@ class ArticulatedTaskEnv(BaseEnv):
             lim = active[i].get_limits()[0].cpu().numpy() - self._lower[i]
             kind = "revolute" if "revolute" in str(active[i].type[0]) else "prismatic"
             joints.append(Joint(root, name, kind, t[:3, 0], t[:3, 3], float(states[i]), lim))  # type: ignore[arg-type]
-        return ArticulationEstimate(self.CATEGORY, tuple(parts), tuple(joints))
+        return ArticulationEstimate(self.category.name, tuple(parts), tuple(joints))
 
     # ------------------------------------------------------------------ sensing
-    def camera_params(self) -> tuple[FloatArray, FloatArray]:
-        """(intrinsics (3, 3), extrinsics (4, 4) world-to-camera, OpenCV)."""
-        cam = self._sensors[CAMERA].camera
-        k = cam.get_intrinsic_matrix()[0].cpu().numpy().astype(np.float64)
-        e = cam.get_extrinsic_matrix()[0].cpu().numpy().astype(np.float64)
-        return k, np.vstack([e[:3], [0.0, 0.0, 0.0, 1.0]])
+    def _part_entities(self) -> list[sapien.Entity]:
+        return [self.object.links_map[self.asset.part_links[n]]._objs[0].entity for n in self.asset.part_names]
 
-    def _render_raw(self) -> tuple[np.ndarray, np.ndarray]:
-        self.scene.update_render(update_sensors=True, update_human_render_cameras=False)
-        sensor = self._sensors[CAMERA]
-        sensor.capture()
-        data = sensor.get_obs(rgb=False, depth=True, position=False, segmentation=True)
-        depth = data["depth"][0, ..., 0].cpu().numpy().astype(np.float32) / 1000.0
-        seg = data["segmentation"][0, ..., 0].cpu().numpy().astype(np.int32)
-        return depth, seg
+    def visible_ratio(self, capture: Capture) -> dict[str, float]:
+        """Visible ratio in [0, 1] of every part in ``capture`` (see :mod:`tasks.points`);
+        costs one render per part."""
+        ratios = visible_ratios(capture.part_labels, self.amodal_pixel_counts())
+        return dict(zip(self.asset.part_names, ratios.tolist(), strict=True))
 
-    def capture(self) -> Capture:
-        """Render the depth camera: depth in metres (noise applied), part labels, parameters."""
-        depth, seg = self._render_raw()
-        labels = np.full(seg.shape, -1, dtype=np.int16)
-        for sid, label in self._label_of_id.items():
-            labels[seg == sid] = label
-        depth = self.noise.apply(depth, self._noise_rng)
-        labels[depth <= 0] = -1
-        k, e = self.camera_params()
-        return Capture(depth, labels, k, e)
+    def observe_labelled(
+        self, capture: Capture | None = None, n_points: int = DEFAULT_POINTS, rng: np.random.Generator | None = None
+    ) -> tuple[Observation, np.ndarray]:
+        """The observation an estimator sees, and the part label of each of its points.
 
-    def amodal_pixel_counts(self) -> np.ndarray:
-        """Pixels each part covers when rendered alone (everything else hidden), part order.
+        Args:
+            capture: The frame to observe; None renders one (:meth:`capture`).
+            n_points: Points in the cloud (resampled from the object's pixels).
+            rng: Generator of the resampling; None: one derived from the episode seed, so
+                every call on one frame gives the same cloud.
 
-        Costs one render per part; used for the visible ratio (see :mod:`tasks.points`).
+        Returns:
+            The :class:`~harness.contract.Observation` (camera frame, metres) and (N,) int16
+            part labels of its points.
+
+        Raises:
+            ContractError: the frame is unusable (empty or non-finite depth, object not in view).
         """
-        if self.gpu_sim_enabled:
-            raise TaskError("amodal_pixel_counts needs the CPU simulation backend")
-        bodies = []
-        for entity in self.scene.sub_scenes[0].entities:
-            comp = entity.find_component_by_type(sapien.render.RenderBodyComponent)
-            if comp is not None:
-                bodies.append((entity, comp, comp.visibility))
-        counts = np.zeros(len(self.asset.part_names), dtype=np.int64)
-        try:
-            for label, name in enumerate(self.asset.part_names):
-                keep = self.object.links_map[self.asset.part_links[name]]._objs[0].entity
-                for entity, comp, _ in bodies:
-                    comp.visibility = 1.0 if entity is keep else 0.0
-                _, seg = self._render_raw()
-                counts[label] = int(np.count_nonzero(seg == int(keep.per_scene_id)))
-        finally:
-            for _, comp, vis in bodies:
-                comp.visibility = vis
-        return counts
+        cap = self.capture() if capture is None else capture
+        if rng is None:
+            rng = seeded_rng(int(self._episode_seed[0]), OBSERVATION_STREAM)
+        pc = object_points(cap.depth, cap.part_labels, cap.intrinsics, rng, n_points)
+        obs = Observation(cap.depth, cap.mask, cap.intrinsics, cap.extrinsics, self.category.name, self.goal, pc.points)
+        return obs, pc.labels
 
-    def _get_obs_sensor_data(self, apply_texture_transforms: bool = True) -> dict[str, Any]:
-        if self.obs_mode in ("state", "state_dict", "none"):
-            return super()._get_obs_sensor_data(apply_texture_transforms)
-        cap = self.capture()
-        return {
-            CAMERA: {
-                "depth": torch.from_numpy(cap.depth)[None, ..., None],
-                "segmentation": torch.from_numpy(cap.part_labels.astype(np.int16))[None, ..., None],
-            }
-        }
-
-    def get_sensor_params(self) -> dict[str, dict[str, torch.Tensor]]:
-        # ManiSkill hands out its cached intrinsics tensor; observations must not share data.
-        return {name: {k: v.clone() for k, v in params.items()} for name, params in super().get_sensor_params().items()}
+    def observe(
+        self, capture: Capture | None = None, n_points: int = DEFAULT_POINTS, rng: np.random.Generator | None = None
+    ) -> Observation:
+        """The observation an estimator sees; :meth:`observe_labelled` without the labels."""
+        return self.observe_labelled(capture, n_points, rng)[0]
 
     def _get_obs_extra(self, info: dict[str, Any]) -> dict[str, torch.Tensor]:
         return {"tcp_pose": self.agent.tcp.pose.raw_pose}

@@ -16,6 +16,7 @@ import mani_skill.envs  # noqa: F401  (registers PushCube-v1)
 import numpy as np
 
 import tasks
+import tasks.envs  # registers the tasks with Gymnasium
 
 REFERENCE = "PushCube-v1"
 

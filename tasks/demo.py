@@ -15,6 +15,7 @@ import gymnasium as gym
 import numpy as np
 
 import tasks
+import tasks.envs  # registers the tasks with Gymnasium
 from tasks.points import object_points, visible_ratios
 
 

@@ -15,8 +15,10 @@ import dataclasses
 
 import numpy as np
 
+from tasks.errors import TaskError
 
-class NoiseError(ValueError):
+
+class NoiseError(TaskError):
     """Unknown depth-noise preset."""
 
 

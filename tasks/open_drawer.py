@@ -8,11 +8,12 @@ import numpy as np
 import torch
 from mani_skill.utils.registration import register_env
 
-from harness.geometry import FloatArray
+from harness.contract import DRAWER
+from harness.contract.geometry import FloatArray
 from tasks.base import ArticulatedTaskEnv, table_pose
 
 
-@register_env("OpenDrawer-v1", max_episode_steps=200)
+@register_env(DRAWER.task_id, max_episode_steps=200)
 class OpenDrawerEnv(ArticulatedTaskEnv):
     """**Task description:** a Panda on a table pulls one drawer of a three-drawer cabinet open.
 
@@ -33,18 +34,25 @@ class OpenDrawerEnv(ArticulatedTaskEnv):
     ``other_tolerance`` (default 0.02 m).
 
     **Observations** (``obs_mode="depth+segmentation"``, the default): ``sensor_data
-    .depth_camera.depth`` float32 metres (320x240), ``.segmentation`` the part index per pixel
-    (-1 off the object), ``sensor_param`` with OpenCV intrinsics and extrinsics, and the robot
-    state. ``info`` carries the ground-truth articulation (4 parts, 3 joints; world frame), the
-    target part index and ``progress`` (target displacement, m).
+    .depth_camera.depth`` float32 metres (320x240, ``depth_noise`` applied), ``.segmentation``
+    the part index per pixel (-1 off the object; parts ``body``, ``drawer_0``..``drawer_2``, top
+    to bottom), ``sensor_param`` with OpenCV intrinsics and extrinsics, ``agent`` (qpos, qvel)
+    and ``extra.tcp_pose``. The other ManiSkill modes work too (see :mod:`tasks.sensing`):
+    ``none``, ``state`` (flat (25,) vector), ``state_dict``, ``rgbd`` (``rgb`` uint8 and
+    ``depth``), ``rgb``, ``depth``, ``segmentation`` and ``pointcloud`` (world-frame ``xyzw``,
+    ``rgb`` and part-label ``segmentation`` per pixel; no depth noise). The harness uses
+    ``none`` and asks the task for the estimator's view (``observe()``), the robot state
+    (``robot_state()``) and the goal (``goal``). ``info`` carries the ground-truth articulation
+    (4 parts, 3 joints; world frame), the target part index, ``other_motion`` (largest
+    displacement of another drawer, m) and ``progress`` (target displacement, m).
 
     **Version history:** v1, first release.
     """
 
-    CATEGORY = "drawer"
+    category = DRAWER
 
     def __init__(
-        self, *args: Any, success_distance: float = 0.15, other_tolerance: float = 0.02, **kwargs: Any
+        self, *args: Any, success_distance: float = DRAWER.success_amount, other_tolerance: float = 0.02, **kwargs: Any
     ) -> None:
         self.success_amount = success_distance
         self.other_tolerance = other_tolerance

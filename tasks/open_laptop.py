@@ -8,11 +8,12 @@ import numpy as np
 import torch
 from mani_skill.utils.registration import register_env
 
-from harness.geometry import FloatArray
+from harness.contract import LAPTOP
+from harness.contract.geometry import FloatArray
 from tasks.base import ArticulatedTaskEnv, table_pose
 
 
-@register_env("OpenLaptop-v1", max_episode_steps=200)
+@register_env(LAPTOP.task_id, max_episode_steps=200)
 class OpenLaptopEnv(ArticulatedTaskEnv):
     """**Task description:** a Panda on a table raises a laptop's lid.
 
@@ -25,18 +26,21 @@ class OpenLaptopEnv(ArticulatedTaskEnv):
       robot, jittered by up to 20 degrees;
     - the initial lid angle, uniform in [30, 70] degrees;
     - the camera looks at the laptop from behind-left-above (-0.45, 0.3, 0.55 m in the base
-      frame), so the lid's outer face and the base are both in view; eye jitter of 5 cm per axis, look-at jitter of 3 cm; robot joints jitter 0.02 rad.
+      frame), so the lid's outer face and the base are both in view; eye jitter of 5 cm per
+      axis, look-at jitter of 3 cm; robot joints jitter 0.02 rad.
 
     **Success conditions:** the lid angle reaches at least ``success_angle_deg`` (default
     110 degrees).
 
-    **Observations:** as in ``OpenDrawer-v1``; ``info`` carries 2 parts and 1 joint, and
-    ``progress`` is the lid's rotation since the start (rad).
+    **Observations:** as in ``OpenDrawer-v1``, in every ManiSkill observation mode (default
+    ``depth+segmentation``; see :mod:`tasks.sensing`); the part labels are ``base`` (0) and
+    ``lid`` (1). ``info`` carries 2 parts and 1 joint, ``lid_angle`` (rad) and ``progress``,
+    the lid's rotation since the start (rad).
 
     **Version history:** v1, first release.
     """
 
-    CATEGORY = "laptop"
+    category = LAPTOP
     CAMERA_EYE = (-0.45, 0.3, 0.55)
 
     def __init__(self, *args: Any, success_angle_deg: float = 110.0, **kwargs: Any) -> None:

@@ -1,19 +1,31 @@
-"""Shared fixtures: one environment per task for the whole session (creation compiles shaders)."""
+"""Shared fixtures, and the test tiers: every test is ``unit`` (no simulator), ``sim`` (builds
+task environments) or ``slow`` (training, many episodes); a test without a tier is an error."""
 
 from __future__ import annotations
 
 from collections.abc import Iterator
 from typing import Any
 
-import gymnasium as gym
 import pytest
 
-import tasks
+from harness.contract import CATEGORIES, TASKS
+
+TIERS = ("unit", "sim", "slow")
 
 
-@pytest.fixture(scope="session", params=tasks.TASK_IDS)
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    untiered = [item.nodeid for item in items if not any(item.get_closest_marker(t) for t in TIERS)]
+    if untiered:
+        raise pytest.UsageError(f"tests without a tier marker {TIERS}: {untiered[:10]}")
+
+
+@pytest.fixture(scope="session", params=[CATEGORIES.get(n).task_id for n in ("drawer", "laptop")])
 def task_env(request: pytest.FixtureRequest) -> Iterator[Any]:
-    """A CPU environment of each task with no observation rendering (tests call capture())."""
+    """A CPU environment of each task with no observation rendering (tests call capture()), as
+    the harness makes it: the task class comes from the registry, which registers it."""
+    import gymnasium as gym
+
+    TASKS.get(request.param)
     env = gym.make(request.param, obs_mode="none")
     yield env
     env.close()

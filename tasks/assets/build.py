@@ -8,7 +8,7 @@ import numpy as np
 import sapien
 import sapien.physx as physx
 
-from harness.geometry import matrix_to_quat_wxyz
+from harness.contract.geometry import matrix_to_quat_wxyz
 from tasks.assets.spec import ArticulationSpec, FloatArray
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness.geometry import make_pose
+from harness.contract.geometry import make_pose
 from tasks.assets.spec import FloatArray, Geom
 
 

@@ -14,7 +14,7 @@ import dataclasses
 
 import numpy as np
 
-from harness.geometry import make_pose
+from harness.contract.geometry import make_pose
 from tasks.assets.common import box, capsule_y, uniform
 from tasks.assets.spec import ArticulationSpec, Geom, Handle, JointSpec, LinkSpec
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness.geometry import make_pose, rot_z
+from harness.contract.geometry import make_pose, rot_z
 from tasks.assets.common import box, uniform
 from tasks.assets.spec import ArticulationSpec, Handle, JointSpec, LinkSpec
 

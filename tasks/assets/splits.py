@@ -13,6 +13,7 @@ import numpy as np
 
 from tasks.assets import drawer, laptop
 from tasks.assets.spec import ArticulationSpec
+from tasks.errors import TaskError
 
 SPLIT_BASE: dict[str, int] = {"train": 0, "val": 10_000_000, "test": 20_000_000}
 SPLIT_SIZE: dict[str, int] = {"train": 1_000_000, "val": 200, "test": 200}
@@ -23,7 +24,7 @@ GENERATORS: dict[str, Callable[[np.random.Generator, str], ArticulationSpec]] = 
 CATEGORY_SALT: dict[str, int] = {"drawer": 1, "laptop": 2}
 
 
-class SplitError(ValueError):
+class SplitError(TaskError):
     """Unknown split or category, or an index outside the split."""
 
 

@@ -24,19 +24,21 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from harness.geometry import make_pose
+from harness.contract.geometry import make_pose, rpy_matrix
 from tasks.assets.spec import FloatArray, Handle
+from tasks.errors import TaskError
 
 MAPPING_FILE = "apeloop.json"
 
 
-class UrdfError(ValueError):
+class UrdfError(TaskError):
     """A user asset cannot be loaded; the message names the file and the problem."""
 
 
@@ -55,16 +57,8 @@ def _origin(elem: ET.Element, where: str) -> FloatArray:
     if o is None:
         return np.eye(4)
     xyz = _floats(o.get("xyz", "0 0 0"), 3, f"{where} origin xyz")
-    r, p, y = _floats(o.get("rpy", "0 0 0"), 3, f"{where} origin rpy")
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    rot = np.array(
-        [
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
-        ]
-    )
-    return make_pose(rot, xyz)
+    roll, pitch, yaw = _floats(o.get("rpy", "0 0 0"), 3, f"{where} origin rpy")
+    return make_pose(rpy_matrix(roll, pitch, yaw), xyz)
 
 
 def _mesh_vertices(path: Path, scale: FloatArray, where: str) -> FloatArray:
@@ -134,7 +128,7 @@ class UrdfAsset:
         return builder.build(name=name)
 
 
-def load_urdf_asset(directory: str | Path, mapping: str | Path | None = None) -> UrdfAsset:
+def load_urdf_asset(directory: str | os.PathLike[str], mapping: str | os.PathLike[str] | None = None) -> UrdfAsset:
     """Read and validate a user asset; see the module docstring for the layout.
 
     Raises:

@@ -1,9 +1,17 @@
+"""``apeloop gen-data``: the rendered samples (simulator)."""
+
+from __future__ import annotations
+
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from dicart.data import DataError, GenConfig, generate, load_dataset
+from dicart.data import GenConfig, generate, load_dataset
+from dicart.errors import DataError
+from tests.dicart.conftest import FIXTURES
+
+pytestmark = pytest.mark.sim
 
 
 def test_generation_is_sharded_resumable_and_consistent(tmp_path: Path) -> None:
@@ -13,10 +21,13 @@ def test_generation_is_sharded_resumable_and_consistent(tmp_path: Path) -> None:
     assert [s.name for s in shards] == ["shard_00000.npz", "shard_00001.npz"]
     before = shards[0].stat().st_mtime_ns
     shards[1].unlink()  # as if killed before the last shard
-    generate(config, tmp_path, workers=1)
+    done: list[tuple[int, int]] = []
+    generate(config, tmp_path, workers=1, on_shard=lambda d, n: done.append((d, n)))
     assert shards[0].stat().st_mtime_ns == before  # finished shards are not redone
+    assert done == [(2, 2)]
     data = load_dataset(tmp_path)
     assert data["points"].shape == (3, 256, 3) and data["poses"].shape == (3, 2, 4, 4)
+    assert data["points"].dtype == np.float32 and data["labels"].dtype == np.int16
     assert set(np.unique(data["labels"])) <= {0, 1}
     # every labelled point lies in its part's ground-truth box (camera frame)
     for i in range(3):
@@ -26,5 +37,31 @@ def test_generation_is_sharded_resumable_and_consistent(tmp_path: Path) -> None:
             assert np.mean(np.all(np.abs(local) <= ext + 0.01, axis=1)) > 0.97
     with pytest.raises(DataError, match="another dataset"):
         generate(GenConfig("laptop", "val", samples=4, shard_size=2, n_points=256), tmp_path, workers=1)
-    with pytest.raises(DataError, match="choose one of"):
+
+
+@pytest.mark.parametrize("category", ["laptop", "drawer"])
+def test_generation_writes_the_samples_written_before_the_reshape(category: str, tmp_path: Path) -> None:
+    """The first two val samples (with and without depth noise), array for array, bit for bit,
+    as the code at 5aa7238 wrote them (see ``fixtures/README.md``)."""
+    generate(GenConfig(category, "val", samples=2, shard_size=2, n_points=128), tmp_path, workers=1)
+    got = load_dataset(tmp_path)
+    with np.load(FIXTURES / "gen_data_reference.npz") as ref:
+        want = {k.split("/")[1]: ref[k] for k in ref.files if k.startswith(f"{category}/")}
+    assert set(got) == set(want)
+    assert want["noisy"].tolist() == [True, False]
+    for key, value in want.items():
+        assert got[key].dtype == value.dtype and np.array_equal(got[key], value), key
+
+
+def test_bad_arguments_and_empty_datasets_are_clear_errors(tmp_path: Path) -> None:
+    with pytest.raises(DataError, match="unknown category 'chair'; choose one of \\['drawer', 'laptop'"):
         GenConfig("chair", "val", 3)
+    with pytest.raises(DataError, match="unknown split 'dev'; choose one of"):
+        GenConfig("drawer", "dev", 3)
+    with pytest.raises(DataError, match=">= 1"):
+        GenConfig("drawer", "val", 0)
+    with pytest.raises(DataError, match="noise_fraction"):
+        GenConfig("drawer", "val", 3, noise_fraction=1.5)
+    assert GenConfig("drawer", "val", 1001, shard_size=500).n_shards == 3
+    with pytest.raises(DataError, match="no shards; run apeloop gen-data first"):
+        load_dataset(tmp_path)

@@ -1,23 +1,34 @@
+"""The command line: one clear line and exit 2 for bad input, commands from every package."""
+
+import json
 from pathlib import Path
 
 import pytest
 
-from harness.cli import main
+from harness.cli import build_parser, main
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize(
     "argv, message",
     [
         (["--task", "OpenDrwer-v1", "--estimator", "oracle"], "did you mean 'OpenDrawer-v1'"),
         (["--task", "OpenDrawer-v1", "--estimator", "orcale"], "did you mean 'oracle'"),
         (["--task", "OpenDrawer-v1", "--estimator", "oracle:x"], "malformed spec"),
+        (["--task", "OpenDrawer-v1", "--estimator", "noisy-oracle:rot_deg=true"], "finite number"),
+        (["--task", "OpenDrawer-v1", "--estimator", "oracle", "--policy", "grasp-pul"], "did you mean 'grasp-pull'"),
+        (["--task", "OpenDrawer-v1", "--estimator", "oracle", "--policy", "grasp-pull:nope=1"], "rejects options"),
+        (["--task", "OpenDrawer-v1", "--estimator", "oracle", "--workers", "-1"], "workers must be >= 0"),
+        (["--task", "OpenDrawer-v1", "--estimator", "oracle", "--episodes", "1000000000"], "episodes must lie in"),
     ],
 )
 def test_bad_command_lines_get_one_clear_line(
     argv: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "out"
-    assert main(["eval", *argv, "--episodes", "1", "--out", str(out), "--quiet"]) == 2
+    if "--episodes" not in argv:
+        argv = [*argv, "--episodes", "1"]
+    assert main(["eval", *argv, "--out", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0]
     assert not out.exists()  # nothing created, nothing destroyed
@@ -44,18 +55,51 @@ def _eval_on_asset(asset: Path, out: Path) -> int:
     )
 
 
+@pytest.mark.sim
 def test_user_urdf_through_the_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    import json
-
-    from tests.tasks.test_urdf import _write_asset
+    from tests.tasks.user_asset import write_asset
 
     out = tmp_path / "run"
-    assert _eval_on_asset(_write_asset(tmp_path / "notebook"), out) == 0
+    assert _eval_on_asset(write_asset(tmp_path / "notebook"), out) == 0
     record = json.loads((out / "episodes.jsonl").read_text())
     assert record["instance"] == "urdf/notebook" and record["failure"] != "estimator_failure"
-    broken = _write_asset(tmp_path / "broken", mesh=False)
+    broken = write_asset(tmp_path / "broken", mesh=False)
     capsys.readouterr()
     assert _eval_on_asset(broken, tmp_path / "run2") == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "lid.obj does not exist" in err[0]
     assert not (tmp_path / "run2").exists()
+
+
+@pytest.mark.unit
+def test_every_package_adds_its_commands() -> None:
+    parser = build_parser()
+    commands = set(parser._subparsers._group_actions[0].choices)  # type: ignore[union-attr]
+    assert {"eval", "report", "compare", "sweep", "check", "demo", "bench-tasks", "gen-data", "train"} <= commands
+    assert {"bench-dicart", "accuracy"} <= commands
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize(
+    "content, fragment",
+    [("[]", "JSON object"), ('{"task": 1}', "lacks"), ("{", "not valid JSON"), ("", "not valid JSON")],
+)
+def test_a_malformed_baseline_is_exit_2_naming_the_file(
+    content: str, fragment: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = tmp_path / "run"
+    run.mkdir()
+    src = Path(__file__).parents[1] / "baselines" / "ci-OpenDrawer-v1-oracle.json"
+    baseline = json.loads(src.read_text())
+    summary = {
+        "task": baseline["task"], "estimator": baseline["estimator"], "episodes": 1, "successes": 1,
+        "success_rate": 1.0, "success_ci95": [0.2, 1.0], "failures": {}, "estimator_failures": 0,
+        "metrics": {"all_parts_5deg_5cm": 1.0}, "per_part": {}, "per_joint": {}, "timing": {}, "provenance": {},
+    }  # fmt: skip
+    (run / "summary.json").write_text(json.dumps(summary))
+    (run / "episodes.jsonl").write_text("")
+    bad = tmp_path / "baseline.json"
+    bad.write_text(content)
+    assert main(["check", str(run), "--baseline", str(bad)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and fragment in err[0] and str(bad) in err[0]

@@ -2,9 +2,11 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import pytest
 import torch
 
-from harness.geometry import make_pose, pose_from_wxyz
+from harness.contract import TASKS
+from harness.contract.geometry import make_pose, pose_from_wxyz
 from policies.ik import PandaIk
 from policies.panda_model import load_panda_model, tcp_pose
 from tasks.base import PANDA_REST, ROBOT_BASE
@@ -14,7 +16,9 @@ def _random_arm(rng: np.random.Generator, n: int) -> np.ndarray:
     return PANDA_REST[:7] + rng.uniform(-0.5, 0.5, size=(n, 7))
 
 
+@pytest.mark.sim
 def test_kinematic_model_matches_the_simulated_panda() -> None:
+    TASKS.get("OpenDrawer-v1")  # registers the task
     env = gym.make("OpenDrawer-v1", obs_mode="none")
     env.reset(seed=0)
     base: Any = env.unwrapped
@@ -29,6 +33,7 @@ def test_kinematic_model_matches_the_simulated_panda() -> None:
     env.close()
 
 
+@pytest.mark.unit
 def test_ik_reaches_reachable_targets() -> None:
     model = load_panda_model()
     ik = PandaIk()

@@ -1,12 +1,20 @@
+"""Procedural assets and instance splits (tasks.assets)."""
+
+from __future__ import annotations
+
 import itertools
 
 import numpy as np
 import pytest
 
+from harness.contract import DRAWER, LAPTOP, CategorySpec
 from tasks.assets import drawer, laptop
+from tasks.assets.asset import ProceduralAsset
 from tasks.assets.common import bounds_half_extents
 from tasks.assets.splits import SPLIT_BASE, SPLIT_SIZE, SplitError, instance_seed, make_instance
 from tasks.base import episode_instance
+
+pytestmark = pytest.mark.unit
 
 
 @pytest.mark.parametrize("category", ["drawer", "laptop"])
@@ -86,3 +94,12 @@ def test_parameter_ranges_vary() -> None:
         assert np.ptp([float(d[key]) for d in drawers]) > 0.01
     for key in ("width", "depth", "hinge_inset", "upper_limit", "friction"):
         assert np.ptp([float(d[key]) for d in laptops]) > 0.005
+
+
+@pytest.mark.parametrize("category", [DRAWER, LAPTOP])
+def test_procedural_instances_have_their_categorys_parts(category: CategorySpec) -> None:
+    for index in range(5):
+        asset = ProceduralAsset(make_instance(category.name, "test", index))
+        assert asset.category == category.name and asset.part_names == category.parts
+        assert set(asset.child_joints) == set(category.children)
+        assert {j.type for j in asset.spec.joints} == {category.joint_type}

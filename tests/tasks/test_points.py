@@ -1,8 +1,14 @@
+"""Back-projection, resampling and visible ratios (tasks.points)."""
+
+from __future__ import annotations
+
 import numpy as np
 import pytest
 
 from harness.contract import ContractError
 from tasks.points import backproject, object_points, visible_ratios
+
+pytestmark = pytest.mark.unit
 
 K = np.array([[100.0, 0.0, 20.0], [0.0, 110.0, 15.0], [0.0, 0.0, 1.0]])
 

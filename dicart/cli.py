@@ -1,0 +1,167 @@
+"""DICArt's ``apeloop`` subcommands: ``gen-data``, ``train``, ``bench-dicart`` and ``accuracy``.
+
+Registered through the ``apeloop.commands`` entry point (``dicart = "dicart.cli:register"``).
+Importing this module is cheap: torch and the simulator are imported by the commands that
+run, not by the parser. Categories are the registered ones
+(:data:`harness.contract.CATEGORIES`); the training options' defaults are
+:class:`~dicart.checkpoint.TrainConfig`'s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from dicart.checkpoint import TrainConfig
+from dicart.data import SEED_BASE
+from harness.contract import CATEGORIES
+
+_TRAIN_DEFAULTS = {f.name: f.default for f in dataclasses.fields(TrainConfig)}
+
+
+def _cmd_gen_data(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from dicart.data import GenConfig, generate
+
+    config = GenConfig(args.category, args.split, args.samples, args.shard_size, noise_fraction=args.noise_fraction)
+    bar = tqdm(total=config.n_shards, desc=f"gen-data {args.category}/{args.split}", unit="shard")
+
+    def on_shard(done: int, total: int) -> None:
+        bar.n = done
+        bar.refresh()
+
+    generate(config, Path(args.out), workers=args.workers, on_shard=on_shard)
+    bar.close()
+    print(f"wrote {config.samples} samples in {config.n_shards} shards to {args.out}")
+    return 0
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    import torch
+
+    from dicart.trainer import train
+
+    torch.set_num_threads(args.threads)
+    config = TrainConfig(
+        args.category,
+        epochs=args.epochs,
+        batch=args.batch,
+        seed=args.seed,
+        samples=args.samples,
+        normals=args.normals,
+        moments=args.moments,
+        rot_weight=args.rot_weight,
+        memory_points=args.memory_points,
+    )
+    path = train(config, Path(args.data), Path(args.val), Path(args.out))
+    print(f"wrote {path}")
+    return 0
+
+
+def _cmd_bench_dicart(args: argparse.Namespace) -> int:
+    import torch
+
+    from dicart import bench
+
+    torch.set_num_threads(args.threads)
+    r = bench.run(args.category, args.steps, args.hypotheses, args.repeats, args.checkpoint, args.episodes)
+    print(
+        f"dicart {r['category']}: {r['steps']} reverse steps, {r['hypotheses']} hypothesis(es): median {r['median_s']:.3f} s (min {r['min_s']:.3f}, max {r['max_s']:.3f}) over {r['repeats']} estimates"
+    )
+    if r["episodes"]:
+        print(
+            f"closed loop: median episode {r['median_episode_s']:.3f} s, estimate share {r['median_share']:.1%} (median over {r['episodes']} episodes)"
+        )
+    if args.json:
+        Path(args.json).write_text(json.dumps(r, indent=2))
+    return 0
+
+
+def _cmd_accuracy(args: argparse.Namespace) -> int:
+    from dicart.paper import compare_to_paper, to_markdown
+    from harness.eval.records import load_run
+
+    out: list[dict[str, Any]] = []
+    for d in args.runs:
+        run = load_run(d)
+        rows = compare_to_paper(run.summary)
+        if not rows:
+            print(f"{d}: the paper has no numbers for {run.summary.task}", file=sys.stderr)
+            continue
+        print(to_markdown(run.summary, rows) + "\n")
+        out.append({"run": str(d), "task": run.summary.task, "estimator": run.summary.estimator, "rows": rows})
+    if args.json:
+        Path(args.json).write_text(json.dumps(out, indent=2))
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    """Add ``gen-data``, ``train``, ``bench-dicart`` and ``accuracy`` to ``apeloop``'s
+    subcommands (``subparsers``: the result of ``ArgumentParser.add_subparsers``). Each sets
+    ``func``, called with the parsed arguments, returning the exit status."""
+    categories = CATEGORIES.names()
+    d = _TRAIN_DEFAULTS
+    p = subparsers.add_parser("gen-data", help="render DICArt training samples from the tasks (sharded, resumable)")
+    p.add_argument("--category", required=True, choices=categories)
+    p.add_argument("--split", default="train", choices=list(SEED_BASE))
+    p.add_argument("--samples", type=int, required=True)
+    p.add_argument("--shard-size", type=int, default=500)
+    p.add_argument("--noise-fraction", type=float, default=0.5, help="share of samples with realistic depth noise")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=_cmd_gen_data)
+    p = subparsers.add_parser("train", help="train DICArt on generated data (resumes from OUT/last.pt)")
+    p.add_argument("--category", required=True, choices=categories)
+    p.add_argument("--data", required=True, help="gen-data directory of the train split")
+    p.add_argument("--val", required=True, help="gen-data directory of the val split")
+    p.add_argument(
+        "--epochs", type=int, default=d["epochs"], help="also the length of the cosine learning-rate schedule"
+    )
+    p.add_argument("--samples", type=int, default=d["samples"], help="train on the first N samples (0: all)")
+    p.add_argument(
+        "--normals",
+        action=argparse.BooleanOptionalAction,
+        default=d["normals"],
+        help="feed per-point surface normals to the encoder (--no-normals: coordinates only)",
+    )
+    p.add_argument(
+        "--moments",
+        action=argparse.BooleanOptionalAction,
+        default=d["moments"],
+        help="add second-moment pooling of the points (and normals) to the global feature",
+    )
+    p.add_argument(
+        "--rot-weight",
+        type=float,
+        default=d["rot_weight"],
+        help="weight of an auxiliary camera-frame rotation loss (0: off)",
+    )
+    p.add_argument(
+        "--memory-points", type=int, default=d["memory_points"], help="point features the token denoiser attends to"
+    )
+    p.add_argument("--batch", type=int, default=d["batch"])
+    p.add_argument("--seed", type=int, default=d["seed"])
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=_cmd_train)
+    p = subparsers.add_parser("bench-dicart", help="median DICArt estimate latency on rendered observations")
+    p.add_argument("--category", default="drawer", choices=categories)
+    p.add_argument("--steps", type=int, default=100)
+    p.add_argument("--hypotheses", type=int, default=1)
+    p.add_argument("--repeats", type=int, default=20)
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--checkpoint", default=None)
+    p.add_argument("--episodes", type=int, default=10, help="closed-loop episodes for the share of episode time")
+    p.add_argument("--json", default=None, help="also write the numbers to this file")
+    p.set_defaults(func=_cmd_bench_dicart)
+    p = subparsers.add_parser(
+        "accuracy", help="a DICArt run's mean and median errors beside the paper's ArtImage numbers"
+    )
+    p.add_argument("runs", nargs="+", help="apeloop eval output directories")
+    p.add_argument("--json", default=None, help="also write the rows to this file")
+    p.set_defaults(func=_cmd_accuracy)

@@ -1,0 +1,396 @@
+"""Training DICArt (``apeloop train``): a model-agnostic loop over the generated dataset.
+
+:func:`train` runs, in order: :func:`load_training_data` (samples to tensors and targets),
+:func:`build_network` (seeded initial weights), :func:`resume` (from ``OUT/last.pt``, if there),
+then per epoch :func:`run_epoch` (the cosine :func:`learning_rate`, :func:`augment`,
+:func:`batch_losses`), :func:`validate`, :func:`save_epoch` and :func:`plot_curves`.
+
+Every epoch saves ``OUT/last.pt`` (model, optimiser, epoch, config; resumed automatically after
+a kill) and ``OUT/model.pt`` (weights and config only: the file the estimator loads), then logs
+the losses and validation errors to ``OUT/log.jsonl``, plotted in ``OUT/curves.png``. Checkpoints
+hold tensors and JSON text only (see :mod:`dicart.checkpoint`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from dicart.checkpoint import TrainConfig, save_checkpoint
+from dicart.data import load_dataset
+from dicart.errors import CheckpointError, ConfigError, DataError
+from dicart.model.diffusion import DiscreteDiffusion
+from dicart.model.kinematics import head_targets, kin_loss
+from dicart.model.network import DICArtNet, load_network, point_normals
+from dicart.model.tokenizer import PoseTokenizer
+from harness.contract import CATEGORIES, CategorySpec, JointType
+
+HEAD_KEYS = ("axis", "pivot", "motion", "rest_dir", "rest_offset", "slide")
+"""Targets of the kinematic heads (see :func:`dicart.model.kinematics.head_targets`)."""
+
+
+def category_spec(name: str) -> CategorySpec:
+    """The registered category ``name``; a :class:`ConfigError` naming the choices otherwise."""
+    if name not in CATEGORIES:
+        raise ConfigError(f"unknown category {name!r}; choose one of {CATEGORIES.names()}")
+    spec: CategorySpec = CATEGORIES.get(name)
+    return spec
+
+
+def prepare(
+    data: dict[str, np.ndarray], joint_type: JointType, tok: PoseTokenizer, normals: bool = True
+) -> dict[str, torch.Tensor]:
+    """Network inputs and targets of a dataset (see :func:`dicart.data.load_dataset`).
+
+    Args:
+        data: The dataset's arrays: N samples of P parts, J = P - 1 joints.
+        joint_type: The category's joint type.
+        tok: The tokenizer of the run.
+        normals: Also compute the points' normals (about 9 ms a cloud on one core, so left
+            out for a network that does not read them).
+
+    Returns:
+        ``points`` (N, M, 3) float32, centred on each cloud's centroid; ``rot`` (N, P, 3, 3)
+        and ``trans`` (N, P, 3) float64 part poses (translations relative to the centroid);
+        ``tokens`` (N, P * 6); ``extents`` (N, P, 3); ``axis_cam`` (N, J, 3) camera-frame joint
+        axes; the :data:`HEAD_KEYS` targets (N, J, 3), ``slide`` (N, J); with ``normals``,
+        ``normals`` (N, M, 3).
+    """
+    pts = data["points"].astype(np.float64)
+    centroid = pts.mean(axis=1)  # (N, 3)
+    poses = data["poses"].astype(np.float64)  # (N, P, 4, 4)
+    trans = poses[:, :, :3, 3] - centroid[:, None]
+    tokens = tok.encode(poses[:, :, :3, :3], trans)
+    heads: dict[str, list[Any]] = {k: [] for k in HEAD_KEYS}
+    for i in range(len(pts)):
+        per = [
+            head_targets(
+                poses[i, 0],
+                poses[i, j + 1],
+                joint_type,
+                data["axes"][i, j].astype(np.float64),
+                data["pivots"][i, j].astype(np.float64),
+                float(data["states"][i, j]),
+                centroid[i],
+            )
+            for j in range(poses.shape[1] - 1)
+        ]
+        for k in HEAD_KEYS:
+            heads[k].append(np.stack([p[k] for p in per]))
+    out = {
+        "rot": torch.tensor(poses[:, :, :3, :3]),
+        "trans": torch.tensor(trans),
+        "points": torch.tensor(pts - centroid[:, None], dtype=torch.float32),
+        "tokens": torch.tensor(tokens),
+        "extents": torch.tensor(data["extents"], dtype=torch.float32),
+        "axis_cam": torch.tensor(data["axes"], dtype=torch.float32),
+    }
+    out.update({k: torch.tensor(np.asarray(v), dtype=torch.float32) for k, v in heads.items()})
+    if normals:
+        out["normals"] = point_normals(torch.tensor(pts, dtype=torch.float32))
+    return out
+
+
+def augment(
+    batch: dict[str, torch.Tensor], tok: PoseTokenizer, max_deg: float, rng: np.random.Generator
+) -> dict[str, torch.Tensor]:
+    """The batch turned, sample by sample, about its centroid by a random rotation of up to
+    ``max_deg`` degrees: points, part poses (re-tokenised) and the camera-frame head targets
+    (pivot, motion axis, camera-frame joint axis, normals); targets in the parent's frame stay
+    as they are."""
+    from scipy.spatial.transform import Rotation
+
+    n = len(batch["points"])
+    axis = rng.normal(size=(n, 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    angle = np.deg2rad(max_deg) * rng.random(n)
+    r = torch.tensor(Rotation.from_rotvec(axis * angle[:, None]).as_matrix())  # (B, 3, 3) float64
+    rf = r.float()
+    out = dict(batch)
+    out["points"] = torch.einsum("bij,bnj->bni", rf, batch["points"])
+    for key in ("pivot", "motion", "axis_cam", "normals"):
+        if key in batch:  # normals only for networks that read them
+            out[key] = torch.einsum("bij,bkj->bki", rf, batch[key])
+    rot = torch.einsum("bij,bpjk->bpik", r, batch["rot"])
+    trans = torch.einsum("bij,bpj->bpi", r, batch["trans"])
+    out["rot"], out["trans"] = rot, trans
+    out["tokens"] = torch.tensor(tok.encode(rot.numpy(), trans.numpy()))
+    return out
+
+
+def batch_losses(
+    net: DICArtNet,
+    diffusion: DiscreteDiffusion,
+    tok: PoseTokenizer,
+    batch: dict[str, torch.Tensor],
+    config: TrainConfig,
+    kind: JointType,
+    gen: torch.Generator,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Token loss and kinematic loss of one batch: a step t ~ U{1..T} per sample, x_t ~ q(x_t | x_0)."""
+    t = torch.randint(1, config.steps + 1, (len(batch["tokens"]),), generator=gen)
+    xt = diffusion.q_sample(batch["tokens"], t, gen)
+    memory, g = net.encode(batch["points"], batch.get("normals"))
+    logits = net.denoise(xt, t, memory, g)
+    l_tok = diffusion.loss(logits, batch["tokens"], xt, t, tok.soft_labels(batch["tokens"], config.label_sigma))
+    l_kin = kin_loss(net.kinematics(g), batch, kind, config.rot_weight)
+    return l_tok, l_kin
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainingData:
+    """Prepared tensors (see :func:`prepare`) of the two splits and the train split's
+    ``dataset.json`` (None for a dataset without one)."""
+
+    train: dict[str, torch.Tensor]
+    val: dict[str, torch.Tensor]
+    meta: dict[str, Any] | None
+
+
+def load_training_data(
+    config: TrainConfig, spec: CategorySpec, train_dir: Path, val_dir: Path, tok: PoseTokenizer
+) -> TrainingData:
+    """Read and prepare both splits (the first ``config.samples`` training samples, if set).
+
+    Raises:
+        DataError: a split is missing, holds another category's samples, or the training
+            split holds fewer samples than asked for or than one batch.
+    """
+    raw = load_dataset(train_dir)
+    if config.samples:
+        if len(raw["points"]) < config.samples:
+            raise DataError(f"{train_dir} holds {len(raw['points'])} samples, the config asks for {config.samples}")
+        raw = {k: v[: config.samples] for k, v in raw.items()}
+    if len(raw["points"]) < config.batch:
+        raise DataError(f"{train_dir} holds {len(raw['points'])} samples, fewer than one batch of {config.batch}")
+    meta_path = Path(train_dir) / "dataset.json"
+    meta = json.loads(meta_path.read_text()) if meta_path.exists() else None
+    if meta is not None and meta.get("category") != spec.name:
+        raise DataError(f"{train_dir} holds {meta.get('category')!r} samples, the run trains a {spec.name!r} model")
+    raw_val = load_dataset(val_dir)
+    for directory, d in ((train_dir, raw), (val_dir, raw_val)):
+        if d["poses"].shape[1] != len(spec.parts):
+            raise DataError(f"{directory}: samples of {d['poses'].shape[1]} parts, a {spec.name} has {len(spec.parts)}")
+    train = prepare(raw, spec.joint_type, tok, config.normals)
+    return TrainingData(train, prepare(raw_val, spec.joint_type, tok, config.normals), meta)
+
+
+def build_network(config: TrainConfig, spec: CategorySpec) -> DICArtNet:
+    """A fresh network for the run; seeds torch's global RNG with ``config.seed`` first, so the
+    initial weights are a function of the configuration."""
+    torch.manual_seed(config.seed)
+    return DICArtNet(config.net_config(len(spec.parts)), config.steps)
+
+
+def learning_rate(config: TrainConfig, epoch: int, batch: int, batches_per_epoch: int) -> float:
+    """The cosine schedule from ``lr`` to ``lr_min`` over ``config.epochs``, per batch."""
+    progress = (epoch + batch / batches_per_epoch) / config.epochs
+    return config.lr_min + 0.5 * (config.lr - config.lr_min) * (1 + math.cos(math.pi * progress))
+
+
+def _trim_log(path: Path, start: int) -> None:
+    """Keep the log entries of the epochs the checkpoint holds (a kill may fall between the two);
+    the kept lines replace the file atomically."""
+    if path.exists():
+        kept = []
+        for ln in (ln for ln in path.read_text().splitlines() if ln.strip()):
+            try:
+                if json.loads(ln)["epoch"] < start:
+                    kept.append(ln)
+            except (ValueError, KeyError):  # a torn last line
+                continue
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text("".join(ln + "\n" for ln in kept))
+        os.replace(tmp, path)
+
+
+def resume(
+    out: Path, config: TrainConfig, log: Callable[[str], None]
+) -> tuple[DICArtNet, torch.optim.Optimizer, int] | None:
+    """The network, optimiser and next epoch of the run saved in ``OUT/last.pt``; None if
+    there is none. Trims ``OUT/log.jsonl`` to the saved epochs.
+
+    Raises:
+        CheckpointError: ``last.pt`` is unusable or was trained with another configuration
+            (the schedule depends on every field, ``epochs`` included).
+    """
+    last = out / "last.pt"
+    if not last.exists():
+        return None
+    net, checkpoint = load_network(last)
+    if checkpoint.train != config:
+        raise CheckpointError(f"{last} was trained with another configuration: {checkpoint.train}")
+    if "optimizer" not in checkpoint.extra or "epoch" not in checkpoint.extra:
+        raise CheckpointError(f"{last} holds no optimiser state and epoch to resume from")
+    opt = torch.optim.Adam(net.parameters(), lr=config.lr)
+    opt.load_state_dict(checkpoint.extra["optimizer"])
+    start = int(checkpoint.extra["epoch"]) + 1
+    _trim_log(out / "log.jsonl", start)
+    log(f"resuming from epoch {start}")
+    return net, opt, start
+
+
+def run_epoch(
+    net: DICArtNet,
+    opt: torch.optim.Optimizer,
+    diffusion: DiscreteDiffusion,
+    tok: PoseTokenizer,
+    data: dict[str, torch.Tensor],
+    config: TrainConfig,
+    kind: JointType,
+    epoch: int,
+) -> tuple[float, float]:
+    """One pass over the shuffled training data (the last incomplete batch dropped); returns
+    the mean token and kinematic losses. Every draw is seeded by ``(config.seed, epoch)``."""
+    gen = torch.Generator().manual_seed(config.seed * 1_000_003 + epoch)
+    aug_rng = np.random.default_rng([config.seed, epoch])
+    n = len(data["points"])
+    batches_per_epoch = max(n // config.batch, 1)
+    perm = torch.randperm(n, generator=torch.Generator().manual_seed(config.seed * 1000 + epoch))
+    totals = np.zeros(2)
+    batches = 0
+    for i in range(0, n - config.batch + 1, config.batch):
+        idx = perm[i : i + config.batch]
+        for group in opt.param_groups:
+            group["lr"] = learning_rate(config, epoch, batches, batches_per_epoch)
+        b = {k: v[idx] for k, v in data.items()}
+        if config.aug_deg > 0:
+            b = augment(b, tok, config.aug_deg, aug_rng)
+        l_tok, l_kin = batch_losses(net, diffusion, tok, b, config, kind, gen)
+        loss = l_tok + config.kin_weight * l_kin
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        totals += [l_tok.item(), l_kin.item()]
+        batches += 1
+    return totals[0] / max(batches, 1), totals[1] / max(batches, 1)
+
+
+@torch.no_grad()
+def validate(
+    net: DICArtNet, diffusion: DiscreteDiffusion, tok: PoseTokenizer, val: dict[str, torch.Tensor], config: TrainConfig
+) -> dict[str, float]:
+    """Median rotation (deg) and translation (m) errors per part (``rot_deg_p``, ``trans_m_p``)
+    and axis errors (deg) per joint (``axis_deg_j``) on the first ``config.val_samples``
+    validation samples (refined decoding, flow reverse with a fixed seed; axes through the
+    decoded parent rotation)."""
+    from harness.metrics import axis_angle_error_deg, rotation_error_deg
+
+    net.eval()
+    n = min(config.val_samples, len(val["points"]))
+    memory, g = net.encode(val["points"][:n], val["normals"][:n] if "normals" in val else None)
+    gen = torch.Generator().manual_seed(0)
+    _, probs = diffusion.sample(
+        lambda x, t: net.denoise(x, t, memory, g), n, net.n_tokens, "flow", config.val_reverse_steps, gen
+    )
+    rot, trans = tok.decode_probs(probs.numpy())  # (n, P, 3, 3), (n, P, 3)
+    rot_gt, trans_gt = tok.decode(val["tokens"][:n].numpy())
+    out = {}
+    for p in range(net.config.n_parts):
+        out[f"rot_deg_{p}"] = float(
+            np.median([rotation_error_deg(a, b) for a, b in zip(rot[:, p], rot_gt[:, p], strict=True)])
+        )
+        out[f"trans_m_{p}"] = float(np.median(np.linalg.norm(trans[:, p] - trans_gt[:, p], axis=-1)))
+    axes = np.einsum("nij,nkj->nki", rot[:, 0], net.kinematics(g)["axis"].numpy())  # (n, J, 3) camera frame
+    for j in range(net.config.n_joints):
+        out[f"axis_deg_{j}"] = float(
+            np.median(
+                [axis_angle_error_deg(a, b) for a, b in zip(axes[:, j], val["axis_cam"][:n, j].numpy(), strict=True)]
+            )
+        )
+    net.train()
+    return out
+
+
+def save_epoch(
+    out: Path,
+    net: DICArtNet,
+    opt: torch.optim.Optimizer,
+    config: TrainConfig,
+    entry: dict[str, Any],
+    record: dict[str, Any],
+) -> None:
+    """Write ``OUT/last.pt`` and ``OUT/model.pt``, then append ``entry`` (its epoch's log line) to
+    ``OUT/log.jsonl``: in this order, so a logged epoch is always a saved one."""
+    state = net.state_dict()
+    save_checkpoint(
+        out / "last.pt",
+        state,
+        config,
+        net.config,
+        {"optimizer": opt.state_dict(), "epoch": torch.tensor(entry["epoch"]), **record},
+    )
+    save_checkpoint(out / "model.pt", state, config, net.config, record)
+    with (out / "log.jsonl").open("a") as fh:
+        fh.write(json.dumps(entry) + "\n")
+
+
+def plot_curves(out: Path) -> Path:
+    """``OUT/curves.png``: losses and validation errors per epoch, from ``OUT/log.jsonl``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    log = [json.loads(ln) for ln in (out / "log.jsonl").read_text().splitlines() if ln.strip()]
+    epochs = [e["epoch"] for e in log]
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    for key in ("token_loss", "kin_loss"):
+        axes[0].plot(epochs, [e[key] for e in log], label=key)
+    for prefix, ax, unit in (("rot_deg_", axes[1], "deg"), ("axis_deg_", axes[1], "deg"), ("trans_m_", axes[2], "m")):
+        for key in sorted(k for k in log[-1] if k.startswith(prefix)):
+            ax.plot(epochs, [e.get(key, np.nan) for e in log], label=key)
+        ax.set_ylabel(f"validation median ({unit})")
+    axes[1].set_yscale("log")
+    axes[2].set_yscale("log")
+    for ax in axes:
+        ax.set_xlabel("epoch")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = out / "curves.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def train(config: TrainConfig, train_dir: Path, val_dir: Path, out: Path, log: Callable[[str], None] = print) -> Path:
+    """Train (or resume) into ``out``; returns the path of ``model.pt``.
+
+    Args:
+        config: The run.
+        train_dir, val_dir: ``apeloop gen-data`` output of the train and the val split.
+        out: Run directory (created; resumed from if it holds ``last.pt``).
+        log: Called with one line per epoch (JSON) and on resuming.
+    """
+    spec = category_spec(config.category)
+    tok = PoseTokenizer(config.bins, config.trans_range)
+    diffusion = DiscreteDiffusion(config.bins, config.steps, config.uniform_mix)
+    data = load_training_data(config, spec, train_dir, val_dir, tok)
+    out.mkdir(parents=True, exist_ok=True)
+    net = build_network(config, spec)
+    opt: torch.optim.Optimizer = torch.optim.Adam(net.parameters(), lr=config.lr)
+    start = 0
+    resumed = resume(out, config, log)
+    if resumed is not None:
+        net, opt, start = resumed
+    n = len(data.train["points"])
+    record = {"data": json.dumps({"dataset": data.meta, "samples": n})}
+    for epoch in range(start, config.epochs):
+        t0 = time.time()
+        token_loss, kinematic_loss = run_epoch(net, opt, diffusion, tok, data.train, config, spec.joint_type, epoch)
+        metrics = validate(net, diffusion, tok, data.val, config)
+        entry = {"epoch": epoch, "token_loss": token_loss, "kin_loss": kinematic_loss, "seconds": time.time() - t0}
+        entry.update(metrics)
+        save_epoch(out, net, opt, config, entry, record)
+        plot_curves(out)
+        log(json.dumps(entry))
+    return out / "model.pt"

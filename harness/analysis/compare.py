@@ -1,0 +1,89 @@
+"""Paired comparison of runs on the same seeds (``apeloop compare``)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from harness.eval.config import HarnessError
+from harness.eval.records import Run
+from harness.metrics.stats import mcnemar_exact, spearman
+
+ERROR_KEYS = ("rotation_error_deg", "translation_error_m", "axis_angle_error_deg")
+
+
+class CompareError(HarnessError, ValueError):
+    """Two runs cannot be paired (other tasks, no shared seeds)."""
+
+
+def compare_pair(a: Run, b: Run) -> dict[str, Any]:
+    """Success difference with an exact McNemar test, and paired error differences (b - a)."""
+    if a.summary.task != b.summary.task:
+        raise CompareError(f"cannot pair runs of different tasks: {a.summary.task} vs {b.summary.task}")
+    sa, sb = a.by_seed(), b.by_seed()
+    seeds = sorted(set(sa) & set(sb))
+    if not seeds:
+        raise CompareError(f"{a.path} and {b.path} share no seeds")
+    succ_a = [sa[s].success for s in seeds]
+    succ_b = [sb[s].success for s in seeds]
+    diffs: dict[str, Any] = {}
+    for key in ERROR_KEYS:
+        d = [sb[s].target_error(key) - sa[s].target_error(key) for s in seeds]
+        finite = [x for x in d if math.isfinite(x)]
+        diffs[key] = {"median_difference": float(np.median(finite)) if finite else None, "paired": len(finite)}
+    return {
+        "a": {"path": str(a.path), "estimator": a.summary.estimator, "success_rate": float(np.mean(succ_a))},
+        "b": {"path": str(b.path), "estimator": b.summary.estimator, "success_rate": float(np.mean(succ_b))},
+        "task": a.summary.task,
+        "paired_episodes": len(seeds),
+        "success_difference": float(np.mean(succ_b) - np.mean(succ_a)),
+        "mcnemar": mcnemar_exact(succ_a, succ_b),
+        "error_differences": diffs,
+    }
+
+
+def error_success_correlation(runs: list[Run]) -> dict[str, float | None]:
+    """Spearman correlation across runs between each median target error and success rate."""
+    out: dict[str, float | None] = {}
+    rates = [r.summary.success_rate for r in runs]
+    for key in ERROR_KEYS:
+        med = [r.median_target_error(key) for r in runs]
+        med = [m if math.isfinite(m) else 1e9 for m in med]
+        out[key] = spearman(med, rates)
+    return out
+
+
+def compare_runs(runs: list[Run]) -> dict[str, Any]:
+    """The first run against every other, plus the rank correlation across all of them."""
+    return {
+        "pairs": [compare_pair(runs[0], other) for other in runs[1:]],
+        "rank_correlation_error_vs_success": error_success_correlation(runs) if len(runs) >= 3 else None,
+    }
+
+
+def to_markdown(result: dict[str, Any]) -> str:
+    """A markdown rendering of :func:`compare_runs`."""
+    lines = [
+        "# apeloop comparison",
+        "",
+        "| task | A | B | paired | success A | success B | B - A | A only | B only | McNemar p | Δ trans (m) | Δ rot (deg) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for p in result["pairs"]:
+        m, d = p["mcnemar"], p["error_differences"]
+
+        def f(x: float | None, fmt: str) -> str:
+            return "n/a" if x is None else format(x, fmt)
+
+        lines.append(
+            f"| {p['task']} | {p['a']['estimator']} | {p['b']['estimator']} | {p['paired_episodes']} | {p['a']['success_rate']:.3f} | {p['b']['success_rate']:.3f} | "
+            f"{p['success_difference']:+.3f} | {m['a_only']} | {m['b_only']} | {m['p_value']:.4g} | "
+            f"{f(d['translation_error_m']['median_difference'], '+.4f')} | {f(d['rotation_error_deg']['median_difference'], '+.2f')} |"
+        )
+    rc = result.get("rank_correlation_error_vs_success")
+    if rc:
+        lines += ["", "Rank correlation (Spearman) across runs between median target-part error and success rate:", ""]
+        lines += [f"- {k}: {'n/a' if v is None else f'{v:+.3f}'}" for k, v in rc.items()]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,91 @@
+"""Tolerance curves (``apeloop sweep``): the noisy oracle over a grid of injected errors.
+
+Each kind of error is swept on its own (``rot_deg``, ``trans_m``, ``axis_deg``) and all three
+together, on the same seeds, each point an ordinary ``apeloop eval`` run in
+``DIR/<task>/<kind>_<level>/``. ``DIR/sweep.json`` holds the curves: success rate with its
+Wilson interval against injected error. Placing a real estimator's measured median target
+errors on the single-kind curves predicts its success (:func:`predict_success`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from harness.eval.config import EvalConfig
+from harness.eval.records import Run, read_json
+from harness.eval.runner import run_eval, write_json_atomic
+
+DEFAULT_LEVELS: dict[str, list[float]] = {
+    "rot_deg": [0.0, 5.0, 10.0, 20.0, 30.0],
+    "trans_m": [0.0, 0.01, 0.02, 0.03, 0.05],
+    "axis_deg": [0.0, 5.0, 10.0, 20.0, 30.0],
+}
+COMBINED: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0), (5.0, 0.01, 5.0), (10.0, 0.02, 10.0), (20.0, 0.04, 20.0)]
+ERROR_OF_KIND = {"rot_deg": "rotation_error_deg", "trans_m": "translation_error_m", "axis_deg": "axis_angle_error_deg"}
+
+
+def _spec(kind: str, level: float) -> str:
+    return f"noisy-oracle:{kind}={level:g}"
+
+
+def run_sweep(
+    task: str,
+    out: Path,
+    episodes: int = 20,
+    seed: int = 0,
+    levels: dict[str, list[float]] | None = None,
+    workers: int = 0,
+    on_point: Callable[[str, dict[str, Any]], None] | None = None,
+) -> dict[str, Any]:
+    """Run (or resume) the sweep for ``task`` into ``out``; returns and writes its curves."""
+    levels = levels or DEFAULT_LEVELS
+    curves: dict[str, list[dict[str, Any]]] = {}
+
+    def point(name: str, spec: str, level: Any) -> dict[str, Any]:
+        summary = run_eval(EvalConfig(task, spec, episodes, seed), out / task / name, workers=workers)
+        entry = {
+            "level": level,
+            "estimator": spec,
+            "success_rate": summary.success_rate,
+            "ci95": list(summary.success_ci95),
+            "episodes": summary.episodes,
+        }
+        if on_point:
+            on_point(name, entry)
+        return entry
+
+    for kind, values in levels.items():
+        curves[kind] = [point(f"{kind}_{v:g}", _spec(kind, v), v) for v in values]
+    curves["combined"] = [
+        point(f"combined_{r:g}_{t:g}_{a:g}", f"noisy-oracle:rot_deg={r:g},trans_m={t:g},axis_deg={a:g}", [r, t, a])
+        for r, t, a in COMBINED
+    ]
+    path = out / "sweep.json"
+    data = read_json(path) if path.exists() else {}
+    data[task] = {"episodes": episodes, "seed": seed, "curves": curves}
+    write_json_atomic(path, data)
+    return data[task]
+
+
+def predict_success(curves: dict[str, list[dict[str, Any]]], run: Run) -> float:
+    """Predicted success of ``run`` from its median target errors on the single-kind curves.
+
+    Each curve, linearly interpolated, gives the success at that kind of error alone; relative
+    to the zero-error success, the kinds are assumed to act independently (their ratios
+    multiply).
+    """
+    base = curves["rot_deg"][0]["success_rate"]
+    if base <= 0:
+        return 0.0
+    pred = base
+    for kind, key in ERROR_OF_KIND.items():
+        xs = [p["level"] for p in curves[kind]]
+        ys = [p["success_rate"] for p in curves[kind]]
+        err = run.median_target_error(key)
+        err = min(err, xs[-1]) if np.isfinite(err) else xs[-1]
+        pred *= float(np.interp(err, xs, ys)) / base
+    return float(np.clip(pred, 0.0, 1.0))

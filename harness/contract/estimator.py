@@ -1,0 +1,44 @@
+"""The estimator protocol.
+
+An estimator receives an :class:`~harness.contract.types.Observation` and returns an
+:class:`~harness.contract.types.ArticulationEstimate` in the camera frame. Nothing else is handed
+to it: only apeloop's own oracles, listed by class in :mod:`harness.eval.estimators`, get the
+one ground-truth channel, :meth:`Estimator.receive_ground_truth`, opened by the episode before
+each estimate. Estimators are named by spec strings ``NAME[:key=value,...]`` and found in
+:data:`~harness.contract.registry.ESTIMATORS`.
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import ClassVar
+
+from harness.contract.errors import ApeloopError
+from harness.contract.types import ArticulationEstimate, Observation
+
+
+class EstimatorError(ApeloopError, RuntimeError):
+    """An estimator was misconfigured or failed on an input."""
+
+
+class Estimator(abc.ABC):
+    """Base class of every estimator.
+
+    Subclasses take their options as keyword arguments (from the spec string) and implement
+    :meth:`estimate`. Episodes are independent: :meth:`reset` is called with the episode seed
+    before each one, for estimators that draw random numbers.
+    """
+
+    privileged: ClassVar[bool] = False
+    """Asks for ground truth; granted only to the harness's own oracle classes."""
+
+    def reset(self, seed: int) -> None:  # noqa: B027  (optional hook)
+        """Start a new episode (seed it, clear caches)."""
+
+    def receive_ground_truth(self, ground_truth: ArticulationEstimate) -> None:
+        """Privileged estimators only: the ground truth of the coming observation (camera frame)."""
+        raise EstimatorError(f"{type(self).__name__} is not privileged and cannot receive ground truth")
+
+    @abc.abstractmethod
+    def estimate(self, obs: Observation) -> ArticulationEstimate:
+        """Estimate every part and joint of the object in ``obs`` (camera frame)."""

@@ -1,0 +1,152 @@
+"""One generic registry: names to lazily imported ``"module:attr"`` objects.
+
+Every extension point of apeloop is a registry filled from a Python entry-point group, apeloop's
+own entries included (they are declared in its ``pyproject.toml``), so a new task, policy,
+estimator, category or command is one module plus one entry point:
+
+========== ======================= =====================================================
+registry   entry-point group       an entry names
+========== ======================= =====================================================
+TASKS      ``apeloop.tasks``       a task environment class (registered with Gymnasium)
+POLICIES   ``apeloop.policies``    a :class:`~harness.contract.policy.Policy` class
+ESTIMATORS ``apeloop.estimators``  an :class:`~harness.contract.estimator.Estimator` class
+CATEGORIES ``apeloop.categories``  a :class:`~harness.contract.categories.CategorySpec`
+COMMANDS   ``apeloop.commands``    ``register(subparsers)``, adding ``apeloop`` subcommands
+========== ======================= =====================================================
+
+Spec strings name an entry and its options: ``NAME[:key=value,...]``. Values are parsed as
+int, float, ``true``/``false`` (any case) or left as strings.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import difflib
+import importlib
+from collections.abc import Iterator
+from importlib import metadata
+from typing import Any, Generic, TypeVar
+
+from harness.contract.errors import ApeloopError
+
+T = TypeVar("T")
+
+
+class RegistryError(ApeloopError, ValueError):
+    """Unknown name (with a did-you-mean), a name registered twice, or a malformed spec."""
+
+
+def parse_value(text: str) -> Any:
+    """``"3"`` -> 3, ``"0.5"`` -> 0.5, ``"true"``/``"FALSE"`` -> bool, anything else stays a string."""
+    low = text.lower()
+    if low in ("true", "false"):
+        return low == "true"
+    for cast in (int, float):
+        try:
+            return cast(text)
+        except ValueError:
+            pass
+    return text
+
+
+def parse_spec(spec: str) -> tuple[str, dict[str, Any]]:
+    """Split ``NAME[:key=value,...]`` into the name and its options."""
+    name, _, rest = spec.partition(":")
+    name = name.strip()
+    if not name:
+        raise RegistryError(f"malformed spec {spec!r}: expected NAME[:key=value,...]")
+    options: dict[str, Any] = {}
+    if rest.strip():
+        for item in rest.split(","):
+            key, eq, value = item.partition("=")
+            if not eq or not key.strip():
+                raise RegistryError(f"malformed spec {spec!r}: option {item!r} is not key=value")
+            if key.strip() in options:
+                raise RegistryError(f"malformed spec {spec!r}: option {key.strip()!r} given twice")
+            options[key.strip()] = parse_value(value.strip())
+    return name, options
+
+
+class Registry(Generic[T]):
+    """Maps names to objects, imported only when first used.
+
+    Args:
+        kind: What the entries are, for messages (``estimator``).
+        group: The entry-point group the entries come from.
+    """
+
+    def __init__(self, kind: str, group: str | None = None) -> None:
+        self.kind = kind
+        self.group = group
+        self._entries: dict[str, str | T] = {}
+        self._collisions: dict[str, set[str]] = {}
+        self._entry_points_loaded = False
+
+    def register(self, name: str, target: str | T) -> None:
+        """Register ``target`` (an object or a ``"module:attr"`` string) as ``name``."""
+        self._load_entry_points()
+        if name in self._entries:
+            raise RegistryError(f"{self.kind} {name!r} is already registered")
+        self._entries[name] = target
+
+    def unregister(self, name: str) -> None:
+        """Forget ``name`` (tests use :meth:`registered` instead)."""
+        self._entries.pop(name, None)
+
+    @contextlib.contextmanager
+    def registered(self, name: str, target: str | T) -> Iterator[None]:
+        """Register ``name`` for the duration of a ``with`` block."""
+        self.register(name, target)
+        try:
+            yield
+        finally:
+            self.unregister(name)
+
+    def _load_entry_points(self) -> None:
+        if self._entry_points_loaded or self.group is None:
+            return
+        self._entry_points_loaded = True
+        for ep in metadata.entry_points(group=self.group):
+            old = self._entries.get(ep.name)
+            if old is None:
+                self._entries[ep.name] = ep.value
+            elif old != ep.value:  # two distributions claim one name
+                self._collisions.setdefault(ep.name, {str(old)}).add(ep.value)
+
+    def names(self) -> list[str]:
+        """All registered names, sorted."""
+        self._load_entry_points()
+        return sorted(self._entries)
+
+    def __contains__(self, name: object) -> bool:
+        self._load_entry_points()
+        return name in self._entries
+
+    def get(self, name: str) -> T:
+        """The object registered as ``name``."""
+        self._load_entry_points()
+        if name in self._collisions:
+            raise RegistryError(
+                f"{self.kind} {name!r} is registered by several packages: {sorted(self._collisions[name])}"
+            )
+        if name not in self._entries:
+            close = difflib.get_close_matches(name, self._entries, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise RegistryError(f"unknown {self.kind} {name!r}{hint} Choose one of {self.names()}")
+        target = self._entries[name]
+        if isinstance(target, str):
+            module, _, attr = target.partition(":")
+            try:
+                obj = getattr(importlib.import_module(module), attr)
+            except (ImportError, AttributeError) as exc:
+                raise RegistryError(f"{self.kind} {name!r}: cannot import {target!r}: {exc}") from exc
+            self._entries[name] = obj
+            return obj  # type: ignore[no-any-return]
+        return target
+
+
+ESTIMATORS: Registry[Any] = Registry("estimator", "apeloop.estimators")
+TASKS: Registry[Any] = Registry("task", "apeloop.tasks")
+POLICIES: Registry[Any] = Registry("policy", "apeloop.policies")
+CATEGORIES: Registry[Any] = Registry("category", "apeloop.categories")
+COMMANDS: Registry[Any] = Registry("command", "apeloop.commands")

@@ -1,0 +1,90 @@
+"""What a closed-loop evaluation is: its configuration, presets and episode seeds."""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+from typing import Any
+
+from harness.contract.errors import ApeloopError
+from harness.contract.registry import POLICIES, TASKS
+
+MAX_EPISODES = 1_000_000
+"""The most episodes one run may ask for (its seeds are listed in the run's provenance)."""
+
+
+class HarnessError(ApeloopError):
+    """Root of the harness's own errors."""
+
+
+class RunError(HarnessError, RuntimeError):
+    """A run cannot start or resume (bad output directory, mismatched configuration...)."""
+
+
+def _check_name(kind: str, name: str, choices: list[str]) -> None:
+    if name not in choices:
+        close = difflib.get_close_matches(name, choices, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise RunError(f"unknown {kind} {name!r}{hint} Choose one of {choices}")
+
+
+@dataclasses.dataclass(frozen=True)
+class EvalConfig:
+    """A closed-loop evaluation.
+
+    Attributes:
+        task: Registered task id (``OpenDrawer-v1``, ``OpenLaptop-v1``, or a plugin's).
+        estimator: Estimator spec string, ``NAME[:key=value,...]``.
+        episodes: Number of episodes (1 to :data:`MAX_EPISODES`).
+        seed: Run seed; episode ``i`` uses :func:`episode_seeds`.
+        split: Instance split to evaluate on (held-out ``test`` by default).
+        depth_noise: Depth-noise preset.
+        n_points: Points in the observation's point cloud.
+        asset: A user URDF directory (PartNet-Mobility layout with ``apeloop.json``) to
+            evaluate on instead of the procedural instances.
+        policy: Registered policy spec, ``NAME[:key=value,...]``.
+    """
+
+    task: str
+    estimator: str
+    episodes: int = 100
+    seed: int = 0
+    split: str = "test"
+    depth_noise: str = "none"
+    n_points: int = 1024
+    asset: str | None = None
+    policy: str = "grasp-pull"
+
+    def __post_init__(self) -> None:
+        _check_name("task", self.task, TASKS.names())
+        _check_name("policy", self.policy.partition(":")[0], POLICIES.names())
+        if not 1 <= self.episodes <= MAX_EPISODES:
+            raise RunError(f"episodes must lie in [1, {MAX_EPISODES}], got {self.episodes}")
+        if self.n_points < 1:
+            raise RunError(f"n_points must be >= 1, got {self.n_points}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON-able configuration (``config.json``)."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> EvalConfig:
+        """Rebuild a configuration; keys missing from older runs take their defaults."""
+        fields = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - fields)
+        if unknown:
+            raise RunError(f"configuration has unknown keys {unknown}; known: {sorted(fields)}")
+        return cls(**d)
+
+
+PRESETS: dict[str, dict[str, int]] = {
+    # A few fixed seeds for CI regression runs: about ten seconds a task on a laptop CPU.
+    "ci": {"episodes": 6, "seed": 0},
+    # The numbers the project reports.
+    "full": {"episodes": 100, "seed": 0},
+}
+
+
+def episode_seeds(seed: int, n: int) -> list[int]:
+    """Seeds of a run's episodes: ``(seed * 1_000_003 + i) mod 2**31``; prefix-stable in ``n``."""
+    return [(seed * 1_000_003 + i) % 2**31 for i in range(n)]

@@ -1,0 +1,90 @@
+"""A run's aggregates, computed once from its episode records."""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from harness.eval.config import EvalConfig
+from harness.eval.records import EpisodeRecord, MetricSummary, RunSummary
+from harness.metrics.stats import summarize, wilson_interval
+
+PART_METRICS = ("rotation_error_deg", "translation_error_m")
+JOINT_METRICS = ("axis_angle_error_deg", "axis_distance_error_m", "state_error")
+TIMING_KEYS = ("estimate_s", "policy_s", "sim_s", "episode_s")
+NOT_APPLICABLE = MetricSummary(None, None, 0, 0)
+"""A metric a joint does not have (a prismatic axis has no position, so no axis distance)."""
+
+
+def _summary(values: Sequence[float | None]) -> MetricSummary:
+    return MetricSummary.from_dict(summarize(values))
+
+
+def summarize_run(records: Sequence[EpisodeRecord], config: EvalConfig, provenance: Mapping[str, Any]) -> RunSummary:
+    """Aggregate a run's records. Every episode counts in every metric: an episode without an
+    estimate (or without a part or joint in it) is a failed value, never dropped."""
+    n = len(records)
+    wins = sum(r.success for r in records)
+    # Part and joint names from any episode that got as far as the ground truth (a worker that
+    # died before the reset records none).
+    gt = next((r.ground_truth for r in records if r.ground_truth is not None), None)
+    parts = [p.name for p in gt.parts] if gt is not None else []
+    joints = [j.child for j in gt.joints] if gt is not None else []
+    revolute = [j.child for j in gt.joints if j.type == "revolute"] if gt is not None else []
+
+    def part_values(name: str, key: str) -> list[float | None]:
+        out: list[float | None] = []
+        for r in records:
+            e = None if r.errors is None else r.errors.parts.get(name)
+            out.append(None if e is None else float(getattr(e, key)))
+        return out
+
+    def joint_values(name: str, key: str) -> list[float | None]:
+        out: list[float | None] = []
+        for r in records:
+            e = None if r.errors is None else r.errors.joints.get(name)
+            out.append(None if e is None else getattr(e, key))
+        return out
+
+    def pooled(names: Sequence[str], values: Callable[[str, str], list[float | None]], key: str) -> MetricSummary:
+        return _summary([v for name in names for v in values(name, key)])
+
+    def all_parts_ok(r: EpisodeRecord) -> bool:
+        errs = r.errors
+        return errs is not None and all(p in errs.parts and errs.parts[p].within_5deg_5cm for p in parts)
+
+    failures = Counter(r.failure for r in records if r.failure)
+    lo, hi = wilson_interval(wins, n)
+    return RunSummary(
+        task=config.task,
+        estimator=config.estimator,
+        episodes=n,
+        successes=wins,
+        success_rate=wins / n if n else 0.0,
+        success_ci95=(lo, hi),
+        failures=dict(failures),
+        estimator_failures=failures.get("estimator_failure", 0),
+        metrics={
+            "rotation_error_deg": pooled(parts, part_values, "rotation_error_deg"),
+            "translation_error_m": pooled(parts, part_values, "translation_error_m"),
+            "axis_angle_error_deg": pooled(joints, joint_values, "axis_angle_error_deg"),
+            "axis_distance_error_m": pooled(revolute, joint_values, "axis_distance_error_m"),
+            "state_error": pooled(joints, joint_values, "state_error"),
+        },
+        all_parts_5deg_5cm=float(np.mean([all_parts_ok(r) for r in records])) if records else 0.0,
+        per_part={p: {k: _summary(part_values(p, k)) for k in PART_METRICS} for p in parts},
+        per_joint={
+            j: {
+                k: NOT_APPLICABLE
+                if k == "axis_distance_error_m" and j not in revolute
+                else _summary(joint_values(j, k))
+                for k in JOINT_METRICS
+            }
+            for j in joints
+        },
+        timing={k: float(np.median([r.timing[k] for r in records])) if records else None for k in TIMING_KEYS},
+        provenance=dict(provenance),
+    )

@@ -1,0 +1,159 @@
+"""Episodes in worker processes, each watched by a per-episode watchdog.
+
+Every worker owns one task environment, estimator and policy and runs the seeds it is sent.
+A worker that dies during an episode (a crash in the simulator or the estimator) or exceeds
+``episode_timeout`` seconds is killed and replaced, and that episode is recorded with failure
+``worker_crashed`` or ``worker_timeout`` and its cause; the run goes on. Records are
+deterministic per seed, so any number of workers gives the same records as a serial run.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import time
+import traceback
+from collections.abc import Callable, Iterator
+from multiprocessing.connection import Connection
+from pathlib import Path
+from typing import Any
+
+from harness.eval.config import EvalConfig, RunError
+from harness.eval.records import EpisodeRecord
+
+
+def _worker_main(config: EvalConfig, conn: Connection, rerun_dir: Path | None) -> None:
+    from harness.eval.episode import run_episode
+    from harness.eval.factory import make_estimator, make_policy, make_task_env
+
+    try:  # the workers are the parallelism; more threads each only oversubscribe the cores
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:
+        pass
+    try:
+        env = make_task_env(config)
+        estimator = make_estimator(config.estimator)
+        policy = make_policy(config.policy)
+    except Exception:
+        conn.send(("fatal", traceback.format_exc()))
+        return
+    conn.send(("ready", None))
+    while True:
+        seed = conn.recv()
+        if seed is None:
+            break
+        conn.send(("record", run_episode(env, estimator, policy, seed, config, rerun_dir)))
+    env.close()
+
+
+WorkerMain = Callable[[EvalConfig, Connection, "Path | None"], None]
+"""A worker's body: send ``("ready", None)`` once set up (or ``("fatal", text)``), then answer
+every seed it receives with ``("record", EpisodeRecord)``; ``None`` tells it to stop."""
+
+
+class _Worker:
+    def __init__(self, config: EvalConfig, ctx: Any, rerun_dir: Path | None, main: WorkerMain) -> None:
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=main, args=(config, child, rerun_dir), daemon=True)
+        self.proc.start()
+        child.close()
+        self.seed: int | None = None
+        self.started = 0.0
+        self.ready = False
+
+    def kill(self) -> None:
+        if self.proc.is_alive():
+            self.proc.kill()
+        self.proc.join(timeout=5)
+        self.conn.close()
+
+
+def _failed(seed: int, failure: str, error: str) -> EpisodeRecord:
+    timing = {"estimate_s": 0.0, "policy_s": 0.0, "sim_s": 0.0, "episode_s": 0.0}
+    return EpisodeRecord(seed=seed, success=False, failure=failure, error=error, timing=timing)
+
+
+def run_parallel(
+    config: EvalConfig,
+    seeds: list[int],
+    workers: int,
+    episode_timeout: float = 120.0,
+    startup_timeout: float = 300.0,
+    rerun_dir: Path | None = None,
+    worker_main: WorkerMain = _worker_main,
+) -> Iterator[EpisodeRecord]:
+    """Yield one record per seed (in completion order), running ``workers`` processes.
+
+    Args:
+        config: The run's configuration (each worker builds its task, estimator and policy).
+        seeds: Episodes to run.
+        workers: Processes (at most one per seed).
+        episode_timeout: Seconds an episode may take, from the moment its seed is sent.
+        startup_timeout: Seconds a worker may take to get ready.
+        rerun_dir: Where workers write rerun recordings (None: none).
+        worker_main: The workers' body (tests replace it; see :data:`WorkerMain`).
+    """
+    ctx = mp.get_context("spawn")
+    queue = list(seeds)
+    pool: list[_Worker] = []
+    make: Callable[[], _Worker] = lambda: _Worker(config, ctx, rerun_dir, worker_main)  # noqa: E731
+    try:
+        pool = [make() for _ in range(min(workers, len(queue)))]
+        born = {id(w): time.monotonic() for w in pool}
+        respawns = 0
+        while queue or any(w.seed is not None for w in pool):
+            for w in pool:
+                if w.seed is None and w.ready and queue:
+                    w.seed, w.started = queue.pop(0), time.monotonic()
+                    w.conn.send(w.seed)
+            progressed = False
+            for i, w in enumerate(pool):
+                kind = None
+                if w.conn.poll(0.05):
+                    try:
+                        kind, payload = w.conn.recv()
+                    except (EOFError, OSError):
+                        kind, payload = "dead", None
+                    progressed = True
+                    if kind == "ready":
+                        w.ready = True
+                    elif kind == "record":
+                        w.seed = None
+                        yield payload
+                    elif kind == "fatal":
+                        raise RunError(f"evaluation worker failed to start: {payload.strip().splitlines()[-1]}")
+                    if kind != "dead":
+                        continue
+                now = time.monotonic()
+                cause = None
+                if kind == "dead" or not w.proc.is_alive():
+                    w.proc.join(timeout=5)
+                    cause = ("worker_crashed", f"worker process exited with code {w.proc.exitcode}")
+                elif w.seed is not None and now - w.started > episode_timeout:
+                    cause = ("worker_timeout", f"episode exceeded the {episode_timeout:.0f} s watchdog")
+                elif not w.ready and now - born[id(w)] > startup_timeout:
+                    raise RunError(f"evaluation worker did not start within {startup_timeout:.0f} s")
+                if cause is not None:
+                    respawns += 1
+                    if respawns > 2 * workers + len(seeds):
+                        raise RunError(f"evaluation workers keep dying ({cause[1]}); giving up")
+                    seed = w.seed
+                    w.kill()
+                    pool[i] = make()
+                    born[id(pool[i])] = time.monotonic()
+                    if seed is not None:
+                        yield _failed(seed, *cause)
+                    progressed = True
+            if not progressed:
+                time.sleep(0.01)
+    finally:
+        for w in pool:
+            try:
+                if w.proc.is_alive():
+                    w.conn.send(None)
+            except (OSError, BrokenPipeError):
+                pass
+        for w in pool:
+            w.proc.join(timeout=5)
+            w.kill()

@@ -1,0 +1,73 @@
+"""The same seeds give the same episode records as the code that wrote the committed reference
+(``tests/fixtures/reference/``): every field but the timings, to the last digit, for the oracle,
+the noisy oracle and DICArt on both tasks."""
+
+from __future__ import annotations
+
+import gzip
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from harness.eval.config import EvalConfig
+from harness.eval.episode import run_episode
+from harness.eval.factory import make_estimator, make_policy, make_task_env
+
+pytestmark = pytest.mark.sim
+
+REFERENCE = Path(__file__).parents[2] / "fixtures" / "reference" / "records.jsonl.gz"
+
+
+def _reference() -> dict[str, list[dict[str, Any]]]:
+    by_task: dict[str, list[dict[str, Any]]] = {}
+    with gzip.open(REFERENCE, "rt") as fh:
+        for line in fh:
+            row = json.loads(line)
+            by_task.setdefault(row["task"], []).append(row)
+    return by_task
+
+
+def _diff(a: Any, b: Any, path: str, out: list[str], rel: float = 0.0, abs_: float = 0.0) -> None:
+    """Append to ``out`` every place where ``a`` and ``b`` differ (floats beyond ``rel``/``abs_``)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        if set(a) != set(b):
+            out.append(f"{path}: keys {sorted(set(a) ^ set(b))} differ")
+        for k in set(a) & set(b):
+            _diff(a[k], b[k], f"{path}.{k}", out, rel, abs_)
+    elif isinstance(a, list) and isinstance(b, list):
+        if len(a) != len(b):
+            out.append(f"{path}: length {len(a)} != {len(b)}")
+        else:
+            for i, (x, y) in enumerate(zip(a, b, strict=True)):
+                _diff(x, y, f"{path}[{i}]", out, rel, abs_)
+    elif isinstance(a, float) and isinstance(b, float | int) and not isinstance(b, bool):
+        if not math.isclose(a, b, rel_tol=rel, abs_tol=abs_):
+            out.append(f"{path}: {a!r} != {b!r}")
+    elif a != b:
+        out.append(f"{path}: {a!r} != {b!r}")
+
+
+@pytest.mark.parametrize("task", ["OpenDrawer-v1", "OpenLaptop-v1"])
+def test_seeded_episodes_reproduce_the_reference(task: str) -> None:
+    rows = _reference()[task]
+    assert len(rows) == 9
+    config = EvalConfig(task, "oracle", episodes=3, seed=0)
+    env = make_task_env(config)
+    policy = make_policy(config.policy)
+    estimators: dict[str, Any] = {}
+    problems: list[str] = []
+    try:
+        for row in rows:
+            spec, want = row["estimator"], row["record"]
+            est = estimators.setdefault(spec, make_estimator(spec))
+            got = run_episode(env, est, policy, want["seed"], EvalConfig(task, spec, episodes=3)).to_dict()
+            got.pop("timing")
+            if "estimate" in got:
+                got["estimate"]["diagnostics"].pop("latency_s", None)
+            _diff(got, want, f"{spec} seed {want['seed']}", problems)
+    finally:
+        env.close()
+    assert not problems, "\n".join(problems[:20])

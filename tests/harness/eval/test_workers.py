@@ -1,0 +1,59 @@
+"""The worker pool's watchdog, with stand-in workers instead of simulators: every seed gets
+exactly one record, a dead worker's episode is ``worker_crashed``, a hung one's
+``worker_timeout``, and the pool keeps going with fresh workers."""
+
+from __future__ import annotations
+
+import os
+import time
+from multiprocessing.connection import Connection
+from pathlib import Path
+
+import pytest
+
+from harness.eval.config import EvalConfig, RunError
+from harness.eval.records import EpisodeRecord
+from harness.eval.workers import run_parallel
+
+pytestmark = pytest.mark.unit
+
+CRASH, HANG = 13, 14
+
+
+def _stand_in(config: EvalConfig, conn: Connection, rerun_dir: Path | None) -> None:
+    """Answers at once, except that seed 13 kills the process and seed 14 never answers."""
+    conn.send(("ready", None))
+    while (seed := conn.recv()) is not None:
+        if seed == CRASH:
+            os._exit(5)
+        if seed == HANG:
+            time.sleep(3600)
+        timing = {"estimate_s": 0.0, "policy_s": 0.0, "sim_s": 0.0, "episode_s": 0.0}
+        conn.send(("record", EpisodeRecord(seed=seed, success=True, failure=None, error=None, timing=timing)))
+
+
+def _cannot_start(config: EvalConfig, conn: Connection, rerun_dir: Path | None) -> None:
+    conn.send(("fatal", "Traceback (most recent call last):\n  ...\nFileNotFoundError: no such checkpoint\n"))
+
+
+CONFIG = EvalConfig("OpenDrawer-v1", "oracle")
+
+
+def test_every_seed_gets_one_record_and_faults_are_classified() -> None:
+    seeds = [1, 2, CRASH, 3, HANG, 4]
+    records = list(run_parallel(CONFIG, seeds, workers=2, episode_timeout=3.0, worker_main=_stand_in))
+    by_seed = {r.seed: r for r in records}
+    assert sorted(by_seed) == sorted(seeds) and len(records) == len(seeds)
+    assert by_seed[CRASH].failure == "worker_crashed" and "exited with code 5" in (by_seed[CRASH].error or "")
+    assert by_seed[HANG].failure == "worker_timeout" and "3 s watchdog" in (by_seed[HANG].error or "")
+    assert all(by_seed[s].success and by_seed[s].failure is None for s in (1, 2, 3, 4))
+
+
+def test_one_worker_runs_every_seed_in_order() -> None:
+    records = list(run_parallel(CONFIG, [5, 6, 7], workers=1, episode_timeout=30.0, worker_main=_stand_in))
+    assert [r.seed for r in records] == [5, 6, 7]
+
+
+def test_a_worker_that_cannot_start_is_one_line_naming_the_cause() -> None:
+    with pytest.raises(RunError, match=r"failed to start: FileNotFoundError: no such checkpoint$"):
+        list(run_parallel(CONFIG, [1], workers=1, worker_main=_cannot_start))

@@ -1,0 +1,123 @@
+"""A real third-party package, installed into a temporary directory, used by name: estimators
+(faulty and cheating ones among them), a policy and a task, none of which touches a harness file."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.sim
+
+FIXTURE = Path(__file__).parents[1] / "fixtures" / "apeloop_test_plugin"
+
+
+@pytest.fixture(scope="module")
+def plugin_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    target = tmp_path_factory.mktemp("site")
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "-q",
+            "--no-deps",
+            "--no-build-isolation",
+            "--target",
+            str(target),
+            str(FIXTURE),
+        ],
+        check=True,
+        capture_output=True,
+    )
+    return target
+
+
+def _apeloop(plugin_path: Path, *args: str) -> subprocess.CompletedProcess[str]:
+    env = dict(os.environ, PYTHONPATH=f"{plugin_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
+    return subprocess.run(
+        [sys.executable, "-m", "harness.cli", *args], env=env, capture_output=True, text=True, timeout=600
+    )
+
+
+def _eval(plugin_path: Path, out: Path, *args: str) -> subprocess.CompletedProcess[str]:
+    return _apeloop(plugin_path, "eval", "--out", str(out), "--quiet", *args)
+
+
+def _records(out: Path) -> list[dict]:
+    return [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+
+
+def test_plugin_estimators_work_by_name_and_faults_are_recorded(plugin_path: Path, tmp_path: Path) -> None:
+    # (spec, watchdog seconds): healthy runs get a generous watchdog, so a slow first episode on
+    # a loaded machine is never mistaken for a hang; the hanging one is cut at 20 s.
+    runs = {"test-centroid:scale=2": 300, "test-sneaky": 300, "test-crash": 300, "test-hang": 20}
+    for spec, timeout in runs.items():
+        out = tmp_path / spec.replace(":", "_").replace("=", "_")
+        proc = _eval(
+            plugin_path, out, "--task", "OpenLaptop-v1", "--estimator", spec, "--episodes", "2",
+            "--workers", "1", "--episode-timeout", str(timeout),
+        )  # fmt: skip
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        records = _records(out)
+        assert len(records) == 2 and len({r["seed"] for r in records}) == 2
+        failures = {r["failure"] for r in records}
+        if spec.startswith("test-crash"):
+            assert failures == {"worker_crashed"} and "exited with code 3" in records[0]["error"]
+        elif spec.startswith("test-hang"):
+            assert failures == {"worker_timeout"} and "watchdog" in records[0]["error"]
+        else:  # valid but uninformed estimates: evaluated, never handed ground truth
+            assert failures <= {"no_ik_solution", "missed_grasp", "collision", "timeout"}, failures
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["episodes"] == 2 and summary["success_rate"] == 0.0
+
+
+def test_a_subclass_posing_as_the_oracle_gets_no_ground_truth(plugin_path: Path, tmp_path: Path) -> None:
+    out = tmp_path / "fake"
+    proc = _eval(
+        plugin_path,
+        out,
+        "--task",
+        "OpenDrawer-v1",
+        "--estimator",
+        "test-fake-oracle",
+        "--episodes",
+        "1",
+        "--workers",
+        "0",
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    (record,) = _records(out)
+    assert record["failure"] == "estimator_failure" and "no ground truth" in record["error"]
+
+
+def test_a_new_task_policy_and_estimator_are_one_module_and_one_entry_point_each(
+    plugin_path: Path, tmp_path: Path
+) -> None:
+    """The plugin registers ToyOpenDrawer-v0, test-hold and test-centroid; apeloop runs them by name."""
+    out = tmp_path / "toy"
+    proc = _eval(
+        plugin_path, out, "--task", "ToyOpenDrawer-v0", "--policy", "test-hold:steps=4",
+        "--estimator", "test-centroid", "--episodes", "2", "--workers", "0",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    records = _records(out)
+    assert [r["failure"] for r in records] == ["held_still", "held_still"]
+    assert all(r["plan"]["strategy"] == "hold" and r["steps"] == 4 and r["held_steps"] == 4 for r in records)
+    config = json.loads((out / "config.json").read_text())
+    assert config["task"] == "ToyOpenDrawer-v0" and config["policy"] == "test-hold:steps=4"
+    assert all(r["instance"].startswith("drawer/test/") for r in records)
+
+
+def test_unknown_task_and_policy_names_are_one_line_errors(plugin_path: Path, tmp_path: Path) -> None:
+    proc = _eval(plugin_path, tmp_path / "x", "--task", "ToyOpenDrawer-v1", "--estimator", "oracle")
+    assert proc.returncode == 2 and "did you mean 'ToyOpenDrawer-v0'" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    proc = _eval(
+        plugin_path, tmp_path / "y", "--task", "OpenDrawer-v1", "--estimator", "oracle", "--policy", "test-hol"
+    )
+    assert proc.returncode == 2 and "did you mean 'test-hold'" in proc.stderr
+    assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()

@@ -1,0 +1,106 @@
+"""The shape of the code: layers import only downwards, nothing imports in a cycle, no file
+grows past 400 lines. Read from the source, so any new import is checked."""
+
+from __future__ import annotations
+
+import ast
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.unit
+
+ROOT = Path(__file__).parents[1]
+PACKAGES = ("harness", "tasks", "policies", "dicart")
+THIRD_PARTY_OF_CONTRACT = {"numpy", "scipy"}
+
+
+def _module_name(path: Path) -> str:
+    rel = path.relative_to(ROOT).with_suffix("")
+    parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
+    return ".".join(parts)
+
+
+def _sources() -> dict[str, Path]:
+    return {_module_name(p): p for pkg in PACKAGES for p in sorted((ROOT / pkg).rglob("*.py"))}
+
+
+def _imports(name: str, path: Path) -> set[str]:
+    """Every module ``name`` imports, at module level or inside functions."""
+    tree = ast.parse(path.read_text())
+    out: set[str] = set()
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                anchor = package.split(".")
+                anchor = anchor[: len(anchor) - node.level + 1]
+                base = ".".join([*anchor, base] if base else anchor)
+            out.add(base)
+            out.update(f"{base}.{a.name}" for a in node.names)
+    return out
+
+
+def _project_edges() -> dict[str, set[str]]:
+    sources = _sources()
+    return {name: {m for m in _imports(name, p) if m in sources and m != name} for name, p in sources.items()}
+
+
+def test_the_contract_imports_only_itself_numpy_scipy_and_the_standard_library() -> None:
+    for name, path in _sources().items():
+        if not name.startswith("harness.contract"):
+            continue
+        for mod in _imports(name, path):
+            top = mod.split(".")[0]
+            if top == "harness":
+                assert mod.startswith("harness.contract"), f"{name} imports {mod}"
+            else:
+                assert top in THIRD_PARTY_OF_CONTRACT or top in sys.stdlib_module_names or top == "__future__", (
+                    f"{name} imports {mod}"
+                )
+
+
+def test_the_harness_reaches_tasks_policies_and_dicart_only_through_registries() -> None:
+    for name, targets in _project_edges().items():
+        if name.startswith("harness"):
+            up = sorted(t for t in targets if t.split(".")[0] in ("tasks", "policies", "dicart"))
+            assert not up, f"{name} imports {up}"
+
+
+def test_tasks_and_policies_import_only_the_contract_from_the_harness() -> None:
+    for name, targets in _project_edges().items():
+        if name.split(".")[0] in ("tasks", "policies"):
+            bad = sorted(t for t in targets if t.startswith("harness") and not t.startswith("harness.contract"))
+            assert not bad, f"{name} imports {bad}"
+            assert not any(t.startswith("dicart") for t in targets), f"{name} imports dicart"
+
+
+def test_no_module_imports_itself_through_a_cycle() -> None:
+    """Explicit imports only; a package's ``__init__`` re-exporting its own modules is no cycle."""
+    edges = {n: {t for t in ts if not t.startswith(n + ".")} for n, ts in _project_edges().items()}
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(node: str) -> None:
+        state[node] = 1
+        stack.append(node)
+        for nxt in sorted(edges[node]):
+            if state.get(nxt) == 1:
+                raise AssertionError("import cycle: " + " -> ".join([*stack[stack.index(nxt) :], nxt]))
+            if nxt not in state:
+                visit(nxt)
+        stack.pop()
+        state[node] = 2
+
+    for node in sorted(edges):
+        if node not in state:
+            visit(node)
+
+
+def test_no_file_is_over_400_lines() -> None:
+    long = {str(p.relative_to(ROOT)): n for p in _sources().values() if (n := len(p.read_text().splitlines())) > 400}
+    assert not long, long
