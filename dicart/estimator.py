@@ -26,6 +26,9 @@ from harness.contract.geometry import make_pose
 
 CHECKPOINT_DIR = Path(__file__).parent / "checkpoints"
 """The shipped checkpoints, ``<category>.pt``."""
+MAX_HYPOTHESES = 64
+"""More samples per observation than this is refused: on a 2-core CPU one estimate with 256
+hypotheses took 81 s (0.95 GB), far beyond an episode's watchdog."""
 
 
 def mean_rotation(rotations: np.ndarray) -> np.ndarray:
@@ -137,6 +140,8 @@ class DICArtEstimator(Estimator):
             raise DICArtEstimatorError(f"dicart: coupling must be 'on' or 'off', got {coupling!r}")
         if steps < 1 or hypotheses < 1:
             raise DICArtEstimatorError("dicart: steps and hypotheses must be >= 1")
+        if hypotheses > MAX_HYPOTHESES:
+            raise DICArtEstimatorError(f"dicart: hypotheses must be <= {MAX_HYPOTHESES}, got {hypotheses}")
         self.checkpoint, self.steps, self.hypotheses = checkpoint, int(steps), int(hypotheses)
         self.reverse, self.coupling, self.seed = reverse, coupling, int(seed)
         paths = [Path(checkpoint)] if checkpoint else sorted(CHECKPOINT_DIR.glob("*.pt"))
@@ -144,6 +149,13 @@ class DICArtEstimator(Estimator):
         self.checkpoint_sha256 = ",".join(f"{p.name}={_sha256(p)[:16]}" for p in paths if p.is_file())
         self._models: dict[str, LoadedModel] = {}
         self._gen = torch.Generator().manual_seed(self.seed)
+
+    def prepare(self, category: str) -> None:
+        """Load and check the category's checkpoint now, so a missing, corrupt or mismatched one
+        fails the run before its first episode."""
+        if category not in CATEGORIES:
+            raise DICArtEstimatorError(f"dicart: unknown category {category!r}; known: {CATEGORIES.names()}")
+        self._model(CATEGORIES.get(category))
 
     def reset(self, seed: int) -> None:
         self._gen = torch.Generator().manual_seed(self.seed * 1_000_003 + seed)

@@ -32,6 +32,10 @@ class Estimator(abc.ABC):
     privileged: ClassVar[bool] = False
     """Asks for ground truth; granted only to the harness's own oracle classes."""
 
+    def prepare(self, category: str) -> None:  # noqa: B027  (optional hook)
+        """Get ready for observations of ``category`` before any episode runs: load and check
+        weights, refuse what would make every estimate fail (raise :class:`EstimatorError`)."""
+
     def reset(self, seed: int) -> None:  # noqa: B027  (optional hook)
         """Start a new episode (seed it, clear caches)."""
 
