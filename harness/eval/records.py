@@ -122,7 +122,7 @@ class EpisodeRecord:
     diagnostics: Mapping[str, Any] = dataclasses.field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        clash = sorted(set(self.diagnostics) & {*_ALWAYS, *_OPTIONAL, "diagnostics"})
+        clash = sorted(set(self.diagnostics) & {*_ALWAYS, *_OPTIONAL})
         if clash:
             raise ResultsError(f"diagnostics {clash} would overwrite the episode record's own fields; rename them")
 

@@ -360,11 +360,8 @@ def test_record_log_notes_name_the_file() -> None:
 
 
 def test_diagnostics_cannot_overwrite_the_records_fields() -> None:
-    try:
-        r = EpisodeRecord(
-            3, False, "missed_handle", None, TIMING, steps=10, diagnostics={"success": True, "seed": 99, "steps": 0}
-        )
-        d = r.to_dict()
-    except ValueError:  # refusing the collision is a fix too
-        return
-    assert d["success"] is False and d["seed"] == 3 and d["steps"] == 10
+    """A policy's diagnostics sit at the record's top level: a name clash is refused, naming it."""
+    with pytest.raises(ResultsError, match=r"diagnostics \['seed', 'steps', 'success'\] would overwrite"):
+        EpisodeRecord(3, False, "missed_handle", None, TIMING, steps=10, diagnostics={"success": 1, "seed": 9, "steps": 0})
+    ok = EpisodeRecord(3, False, "missed_handle", None, TIMING, steps=10, diagnostics={"diagnostics": 1, "held": 2})
+    assert ok.to_dict()["held"] == 2 and ok.to_dict()["seed"] == 3
