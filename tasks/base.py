@@ -236,6 +236,7 @@ class ArticulatedTaskEnv(CameraTaskEnv):
             look = centre + rng.uniform(-0.03, 0.03, size=3)
             self._sensors[CAMERA].camera.set_local_pose(sapien_utils.look_at(eye.tolist(), look.tolist()).sp)
         self._noise_rng = self._seeded_rng(2)
+        self._robot_base: np.ndarray | None = None  # read on first use: the base does not move
         # Gymnasium's np_random: re-seeded only by reset(seed=...), as Env.reset would do.
         main_seed = int(self._main_seed[0])
         if getattr(self, "_np_random_seed", None) != main_seed:
@@ -267,8 +268,10 @@ class ArticulatedTaskEnv(CameraTaskEnv):
         robot = self.agent.robot
         qpos = robot.get_qpos()[0].cpu().numpy().astype(np.float64)
         tcp = self.agent.tcp.pose.p[0].cpu().numpy().astype(np.float64)
-        base_pose = pose_from_wxyz(robot.pose.p[0].cpu().numpy(), robot.pose.q[0].cpu().numpy())
-        return RobotState(qpos, tcp, base_pose)
+        if getattr(self, "_robot_base", None) is None:  # fixed during an episode: read once per reset
+            self._robot_base = pose_from_wxyz(robot.pose.p[0].cpu().numpy(), robot.pose.q[0].cpu().numpy())
+        assert self._robot_base is not None
+        return RobotState(qpos, tcp, self._robot_base)
 
     @staticmethod
     def _world_pose(pose: Any) -> np.ndarray:

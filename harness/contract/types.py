@@ -303,12 +303,14 @@ class RobotState:
     base_pose: NDArray[np.float64]
 
     def __post_init__(self) -> None:
-        qpos = np.asarray(self.qpos, dtype=np.float64)
-        if qpos.shape != (9,):
-            raise ContractError(f"RobotState.qpos must be (9,), got {qpos.shape}")
-        object.__setattr__(self, "qpos", qpos)
+        # Built every control step from the simulator's own values: shapes and finiteness are
+        # checked, the base pose's rotation (read from the simulator) is not re-verified.
+        object.__setattr__(self, "qpos", _finite("RobotState.qpos", self.qpos, (9,)))
         object.__setattr__(self, "tcp", _finite("RobotState.tcp", self.tcp, (3,)))
-        object.__setattr__(self, "base_pose", _check_pose("RobotState.base_pose", self.base_pose))
+        base = _finite("RobotState.base_pose", self.base_pose, (4, 4))
+        if not (base[3, 3] == 1.0 and not base[3, :3].any()):
+            raise ContractError(f"RobotState.base_pose: last row must be [0, 0, 0, 1], got {base[3].tolist()}")
+        object.__setattr__(self, "base_pose", base)
 
     @property
     def arm(self) -> NDArray[np.float64]:

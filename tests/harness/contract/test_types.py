@@ -221,7 +221,7 @@ def test_robot_state() -> None:
     np.testing.assert_array_equal(s.arm, q[:7])
     assert s.finger_gap == float(np.float32(0.01) + np.float32(0.02))
     assert isinstance(s.finger_gap, float)
-    with pytest.raises(ContractError, match=r"qpos must be \(9,\)"):
+    with pytest.raises(ContractError, match=r"qpos: expected shape \(9,\)"):
         RobotState(q[:7], [0, 0, 0], np.eye(4))
     with pytest.raises(ContractError, match="tcp"):
         RobotState(q, [0, 0, np.nan], np.eye(4))
