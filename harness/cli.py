@@ -28,7 +28,17 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     episodes = args.episodes if args.episodes is not None else preset["episodes"]
     seed = args.seed if args.seed is not None else preset["seed"]
     config = EvalConfig(
-        args.task, args.estimator, episodes, seed, args.split, args.depth_noise, asset=args.asset, policy=args.policy
+        args.task,
+        args.estimator,
+        episodes,
+        seed,
+        args.split,
+        args.depth_noise,
+        asset=args.asset,
+        policy=args.policy,
+        episode_timeout=args.episode_timeout,
+        estimator_timeout=args.estimator_timeout,
+        estimator_python=args.estimator_python,
     )
     bar = tqdm(total=episodes, desc=f"{args.task} {args.estimator}", unit="ep", disable=args.quiet)
     wins = 0
@@ -45,9 +55,9 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         Path(args.out),
         on_episode,
         workers=args.workers,
-        episode_timeout=args.episode_timeout,
         rerun=args.rerun,
         on_note=lambda line: print(f"apeloop eval: note: {line}", file=sys.stderr),
+        retry=[c.strip() for c in args.retry.split(",") if c.strip()] if args.retry else (),
     )
     bar.close()
     lo, hi = summary.success_ci95
@@ -128,6 +138,18 @@ def _cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench_isolation(args: argparse.Namespace) -> int:
+    from harness.eval.isolation import bench_overhead
+
+    r = bench_overhead(args.estimates, args.python)
+    print(
+        f"isolation overhead: {r['overhead_ms']:.2f} ms per estimate, median of {args.estimates}"
+        f" (dummy estimator, 1024 points, 320x240 depth: {r['isolated_ms']:.2f} ms in its own process,"
+        f" {r['in_process_ms']:.2f} ms in process)"
+    )
+    return 0
+
+
 def _add_core_commands(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("eval", help="closed-loop evaluation of an estimator on a task")
     p.add_argument("--task", required=True, help=f"a registered task: {', '.join(TASKS.names())}")
@@ -148,7 +170,23 @@ def _add_core_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--workers", type=int, default=1, help="worker processes, each watched per episode (0: in-process)")
-    p.add_argument("--episode-timeout", type=float, default=120.0, help="watchdog limit per episode, seconds")
+    p.add_argument(
+        "--episode-timeout",
+        type=float,
+        default=120.0,
+        help="watchdog per episode in a worker, seconds (start-up excluded)",
+    )
+    p.add_argument(
+        "--estimator-timeout", type=float, default=60.0, help="limit per estimate, seconds (estimator_timeout beyond)"
+    )
+    p.add_argument(
+        "--estimator-python", default=None, help="run the estimator's process with this Python (your own environment)"
+    )
+    p.add_argument(
+        "--retry",
+        default=None,
+        help="comma-separated failure classes to run again, e.g. worker_timeout,worker_crashed (earlier attempts kept)",
+    )
     p.add_argument("--rerun", action="store_true", help="write one rerun recording per episode to OUT/rerun/")
     p.set_defaults(func=_cmd_eval)
     p = sub.add_parser("report", help="report.md with plots from results (and sweep) directories")
@@ -175,6 +213,10 @@ def _add_core_commands(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("list", help="what is registered: tasks, policies, estimators, categories or commands")
     p.add_argument("kind", choices=["tasks", "policies", "estimators", "categories", "commands"])
     p.set_defaults(func=_cmd_list)
+    p = sub.add_parser("bench-isolation", help="time per estimate of an estimator in its own process, minus in process")
+    p.add_argument("--estimates", type=int, default=500)
+    p.add_argument("--python", default=None, help="the estimator process's Python (default: this one)")
+    p.set_defaults(func=_cmd_bench_isolation)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -2,10 +2,11 @@
 
 An estimator receives an :class:`~harness.contract.types.Observation` and returns an
 :class:`~harness.contract.types.ArticulationEstimate` in the camera frame. Nothing else is handed
-to it: only apeloop's own oracles, listed by class in :mod:`harness.eval.estimators`, get the
-one ground-truth channel, :meth:`Estimator.receive_ground_truth`, opened by the episode before
-each estimate. Estimators are named by spec strings ``NAME[:key=value,...]`` and found in
-:data:`~harness.contract.registry.ESTIMATORS`.
+to it: only apeloop's own oracles, listed by class in :data:`harness.eval.factory.PRIVILEGED`,
+get the one ground-truth channel, :meth:`Estimator.receive_ground_truth`, opened by the episode
+before each estimate; every other estimator runs in its own process
+(:mod:`harness.contract.remote`), out of reach of the simulator. Estimators are named by spec
+strings ``NAME[:key=value,...]`` and found in :data:`~harness.contract.registry.ESTIMATORS`.
 """
 
 from __future__ import annotations
@@ -38,6 +39,9 @@ class Estimator(abc.ABC):
 
     def reset(self, seed: int) -> None:  # noqa: B027  (optional hook)
         """Start a new episode (seed it, clear caches)."""
+
+    def close(self) -> None:  # noqa: B027  (optional hook)
+        """Release what the estimator holds (processes, devices); called once, after the last episode."""
 
     def receive_ground_truth(self, ground_truth: ArticulationEstimate) -> None:
         """Privileged estimators only: the ground truth of the coming observation (camera frame)."""

@@ -122,8 +122,13 @@ class Registry(Generic[T]):
         self._load_entry_points()
         return name in self._entries
 
-    def get(self, name: str) -> T:
-        """The object registered as ``name``."""
+    def target(self, name: str) -> str | T:
+        """What ``name`` is registered as, without importing it: a ``"module:attr"`` string (or
+        the object, once imported or when registered as one)."""
+        self._check(name)
+        return self._entries[name]
+
+    def _check(self, name: str) -> None:
         self._load_entry_points()
         if name in self._collisions:
             raise RegistryError(
@@ -133,6 +138,10 @@ class Registry(Generic[T]):
             close = difflib.get_close_matches(name, self._entries, n=1)
             hint = f"; did you mean {close[0]!r}?" if close else ""
             raise RegistryError(f"unknown {self.kind} {name!r}{hint} Choose one of {self.names()}")
+
+    def get(self, name: str) -> T:
+        """The object registered as ``name``."""
+        self._check(name)
         target = self._entries[name]
         if isinstance(target, str):
             module, _, attr = target.partition(":")

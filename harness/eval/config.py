@@ -43,6 +43,15 @@ class EvalConfig:
         asset: A user URDF directory (PartNet-Mobility layout with ``apeloop.json``) to
             evaluate on instead of the procedural instances.
         policy: Registered policy spec, ``NAME[:key=value,...]``.
+        episode_timeout: Seconds one episode may take in a worker (its watchdog), counted from
+            the moment its seed is sent; a worker's start-up is outside it.
+        estimator_timeout: Seconds one estimate may take (the estimator's own process is
+            killed past it and the episode recorded as ``estimator_timeout``).
+        estimator_python: The Python interpreter that runs the estimator's process (your own
+            environment, with apeloop installed in it); None: this one.
+
+    The last three change how faults are handled, never an episode's record: a run resumes
+    under other values (:data:`RESUMABLE_FIELDS`).
     """
 
     task: str
@@ -54,6 +63,9 @@ class EvalConfig:
     n_points: int = 1024
     asset: str | None = None
     policy: str = "grasp-pull"
+    episode_timeout: float = 120.0
+    estimator_timeout: float = 60.0
+    estimator_python: str | None = None
 
     def __post_init__(self) -> None:
         _check_name("task", self.task, TASKS.names())
@@ -62,6 +74,10 @@ class EvalConfig:
             raise RunError(f"episodes must lie in [1, {MAX_EPISODES}], got {self.episodes}")
         if self.n_points < 1:
             raise RunError(f"n_points must be >= 1, got {self.n_points}")
+        for name in ("episode_timeout", "estimator_timeout"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float) or not 0 < value < 86_400:
+                raise RunError(f"{name} must be a number of seconds in (0, 86400), got {value!r}")
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON-able configuration (``config.json``)."""
@@ -75,6 +91,10 @@ class EvalConfig:
         if unknown:
             raise RunError(f"configuration has unknown keys {unknown}; known: {sorted(fields)}")
         return cls(**d)
+
+
+RESUMABLE_FIELDS = ("episodes", "episode_timeout", "estimator_timeout", "estimator_python")
+"""Configuration a run may change when it resumes: more episodes, other fault limits."""
 
 
 PRESETS: dict[str, dict[str, int]] = {

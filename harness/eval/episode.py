@@ -20,6 +20,7 @@ from harness.contract.policy import Policy, PolicyError
 from harness.contract.types import ArticulationEstimate
 from harness.eval.config import EvalConfig
 from harness.eval.factory import is_privileged
+from harness.eval.isolation import EstimatorTimeout
 from harness.eval.records import EpisodeRecord
 from harness.metrics.pose import articulation_errors
 
@@ -73,11 +74,12 @@ def _episode(
         obs = task.observe(cap, n_points=config.n_points)
     except ContractError as exc:
         return finish(failure="bad_observation", error=str(exc)), None
-    estimator.reset(seed)
-    if is_privileged(estimator):
-        estimator.receive_ground_truth(gt_world.transformed(cap.extrinsics))
     t0 = time.perf_counter()
     try:
+        estimator.reset(seed)
+        if is_privileged(estimator):
+            estimator.receive_ground_truth(gt_world.transformed(cap.extrinsics))
+        t0 = time.perf_counter()
         est_cam = estimator.estimate(obs)
         if not isinstance(est_cam, ArticulationEstimate):
             raise ContractError(f"estimate() returned {type(est_cam).__name__}, not ArticulationEstimate")
@@ -86,7 +88,8 @@ def _episode(
         est_world.joint_of(task.target_part)
     except Exception as exc:  # an estimator's failure is recorded, never fatal
         timing["estimate_s"] = time.perf_counter() - t0
-        return finish(failure="estimator_failure", error=f"{type(exc).__name__}: {exc}"), obs.points
+        failure = "estimator_timeout" if isinstance(exc, EstimatorTimeout) else "estimator_failure"
+        return finish(failure=failure, error=f"{type(exc).__name__}: {exc}"), obs.points
     timing["estimate_s"] = time.perf_counter() - t0
     fields.update(estimate=est_world, errors=articulation_errors(est_world, gt_world))
     t0 = time.perf_counter()

@@ -60,7 +60,13 @@ def read_json(path: Path) -> Any:
         raise ResultsError(f"{path}:{exc.lineno}:{exc.colno}: not valid JSON ({exc.msg})") from None
 
 
-HARNESS_FAILURES: tuple[str, ...] = ("bad_observation", "estimator_failure", "worker_crashed", "worker_timeout")
+HARNESS_FAILURES: tuple[str, ...] = (
+    "bad_observation",
+    "estimator_failure",
+    "estimator_timeout",
+    "worker_crashed",
+    "worker_timeout",
+)
 """Failure classes the harness assigns itself; the policy's own classes come beside them."""
 
 _ALWAYS = ("seed", "success", "failure", "error", "timing")
@@ -76,6 +82,7 @@ _OPTIONAL = (
     "trace",
     "steps",
     "progress",
+    "previous_attempts",
 )
 
 
@@ -100,6 +107,8 @@ class EpisodeRecord:
         trace: Per control step: ``tcp`` (S, 3) positions and the target's ``progress`` (S,).
         steps: Control steps played.
         progress: The target's motion from its initial state at the end (m or rad).
+        previous_attempts: Earlier attempts of this episode (``--retry``): seed, failure,
+            error and timing of each.
         diagnostics: The policy's diagnostics (stored at the record's top level).
     """
 
@@ -119,6 +128,7 @@ class EpisodeRecord:
     trace: Mapping[str, Sequence[Any]] | None = None
     steps: int | None = None
     progress: float | None = None
+    previous_attempts: Sequence[Mapping[str, Any]] | None = None
     diagnostics: Mapping[str, Any] = dataclasses.field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -181,6 +191,7 @@ class EpisodeRecord:
                 trace=d.get("trace"),
                 steps=d.get("steps"),
                 progress=d.get("progress"),
+                previous_attempts=d.get("previous_attempts"),
                 diagnostics={k: v for k, v in d.items() if k not in _ALWAYS and k not in _OPTIONAL},
             )
         except (KeyError, TypeError, ValueError, ContractError) as exc:
@@ -265,7 +276,8 @@ class RunSummary:
         episodes, successes, success_rate: Counts and their ratio.
         success_ci95: Wilson 95 % interval of the success rate.
         failures: Episodes per failure class.
-        estimator_failures: Episodes whose estimator raised or returned an invalid estimate.
+        estimator_failures: Episodes whose estimator raised, died, timed out or returned an
+            invalid estimate.
         metrics: Summaries over every part (rotation, translation) and joint (axis angle,
             state; axis distance over revolute joints).
         all_parts_5deg_5cm: Share of episodes with every part within 5 deg and 5 cm.

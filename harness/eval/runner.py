@@ -19,6 +19,7 @@ the same directory while one is running.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import fcntl
 import json
 import os
@@ -28,11 +29,32 @@ from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
+from harness.contract.errors import ApeloopError
 from harness.contract.estimator import Estimator
-from harness.eval.config import EvalConfig, RunError, episode_seeds
-from harness.eval.factory import check_task_inputs, estimator_config, make_estimator, make_policy, make_task_env
-from harness.eval.records import SCHEMA_VERSION, EpisodeRecord, RunSummary, read_json, scan_records
+from harness.contract.registry import POLICIES, parse_spec
+from harness.eval.config import RESUMABLE_FIELDS, EvalConfig, RunError, episode_seeds
+from harness.eval.factory import (
+    check_task_inputs,
+    estimator_config,
+    estimator_provenance,
+    make_policy,
+    make_task_env,
+    open_estimator,
+    task_class,
+)
+from harness.eval.records import (
+    HARNESS_FAILURES,
+    SCHEMA_VERSION,
+    EpisodeRecord,
+    RecordLog,
+    RunSummary,
+    read_json,
+    scan_records,
+)
 from harness.eval.summary import summarize_run
+
+ATTEMPTS = "attempts.jsonl"
+"""Earlier attempts of episodes run again with ``--retry`` (seed, failure, error, timing)."""
 
 
 def write_json_atomic(path: Path, data: Any) -> None:
@@ -93,13 +115,15 @@ def _check_estimator(out: Path, estimator: Estimator, has_records: bool) -> None
 
 
 def _check_config(out: Path, config: EvalConfig) -> None:
-    """Refuse to resume a directory that holds another run (the episode count may grow)."""
+    """Refuse to resume a directory that holds another run (the episode count and the fault
+    limits may change: :data:`~harness.eval.config.RESUMABLE_FIELDS`)."""
     path = out / "config.json"
     if path.exists():
         old = read_json(path)
         try:
-            same = EvalConfig.from_dict({**old, "episodes": config.episodes}) == config
-        except Exception:
+            kept = {k: getattr(config, k) for k in RESUMABLE_FIELDS}
+            same = isinstance(old, dict) and EvalConfig.from_dict({**old, **kept}) == config
+        except ApeloopError:
             same = False
         if not same:
             raise RunError(f"{out} holds results of another run ({old}); use a new --out or the same settings")
@@ -125,6 +149,7 @@ def provenance(config: EvalConfig, estimator: Estimator) -> dict[str, Any]:
     return {
         "config": config.to_dict(),
         "estimator_options": estimator_config(estimator),
+        "estimator": estimator_provenance(estimator),
         "seeds": episode_seeds(config.seed, config.episodes),
         "git_revision": rev,
         "versions": versions,
@@ -134,13 +159,13 @@ def provenance(config: EvalConfig, estimator: Estimator) -> dict[str, Any]:
 
 
 def _records(
-    config: EvalConfig, seeds: list[int], workers: int, episode_timeout: float, rerun_dir: Path | None
+    config: EvalConfig, seeds: list[int], workers: int, estimator: Estimator, rerun_dir: Path | None
 ) -> Iterable[EpisodeRecord]:
-    if workers <= 0:  # in this process, no watchdog (tests, debugging)
+    if workers <= 0:  # in this process (the estimator in its own, as always), no watchdog
         from harness.eval.episode import run_episode
 
         env = make_task_env(config)
-        estimator, policy = make_estimator(config.estimator), make_policy(config.policy)
+        policy = make_policy(config.policy)
         try:
             for seed in seeds:
                 yield run_episode(env, estimator, policy, seed, config, rerun_dir)
@@ -149,7 +174,48 @@ def _records(
         return
     from harness.eval.workers import run_parallel
 
-    yield from run_parallel(config, seeds, workers, episode_timeout, rerun_dir=rerun_dir)
+    yield from run_parallel(config, seeds, workers, config.episode_timeout, rerun_dir=rerun_dir)
+
+
+def _append_line(fh: Any, data: dict[str, Any]) -> None:
+    """Append one JSON line to an unbuffered file and fsync it (a failed write leaves at most a
+    torn last line, which the next resume cuts off)."""
+    view = memoryview((json.dumps(data) + "\n").encode())
+    while view:
+        view = view[fh.write(view) :]
+    os.fsync(fh.fileno())
+
+
+def _retry(out: Path, log: RecordLog, seeds: set[int]) -> None:
+    """Take the records of ``seeds`` out of ``episodes.jsonl`` to run them again: first append
+    them to ``attempts.jsonl`` (fsynced), then write the file without them and rename it over
+    the old one, so a kill at any moment loses neither a record nor an earlier attempt."""
+    with (out / ATTEMPTS).open("ab", buffering=0) as fh:
+        for r in log.records:
+            if r.seed in seeds:
+                _append_line(fh, {"seed": r.seed, "failure": r.failure, "error": r.error, "timing": dict(r.timing)})
+    path = out / "episodes.jsonl"
+    tmp = path.with_name(".episodes.jsonl.tmp")
+    with tmp.open("wb") as fh:
+        for r in log.records:
+            if r.seed not in seeds:
+                fh.write((json.dumps(r.to_dict()) + "\n").encode())
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def _previous_attempts(out: Path) -> dict[int, list[dict[str, Any]]]:
+    """Earlier attempts of retried episodes, by seed (a torn last line is ignored)."""
+    path, attempts = out / ATTEMPTS, dict[int, list[dict[str, Any]]]()
+    if path.exists():
+        for line in path.read_text().splitlines():
+            try:
+                a = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            attempts.setdefault(int(a["seed"]), []).append(a)
+    return attempts
 
 
 def run_eval(
@@ -157,53 +223,102 @@ def run_eval(
     out: Path,
     on_episode: Callable[[EpisodeRecord, int, int], None] | None = None,
     workers: int = 0,
-    episode_timeout: float = 120.0,
     rerun: bool = False,
     on_note: Callable[[str], None] | None = None,
+    retry: Iterable[str] = (),
 ) -> RunSummary:
     """Run (or resume) an evaluation into ``out``; returns the summary.
+
+    Before anything is written, the estimator is built in its own process and prepared for
+    the task's category (a missing or broken checkpoint fails here), and the policy and a user
+    asset are checked.
 
     Args:
         config: What to evaluate.
         out: Output directory (created; resumed if it holds the same run).
         on_episode: Called after each episode with (record, episodes done, episodes wanted).
-        workers: Worker processes, each watched per episode (0: run in this process).
-        episode_timeout: Watchdog limit per episode, seconds (workers > 0).
+        workers: Worker processes, each watched per episode (0: run in this process); at most
+            one per CPU.
         rerun: Also write one rerun recording per episode to ``out/rerun/<seed>.rrd``.
-        on_note: Called with one line for anything the resume dropped (a torn line, duplicates).
+        on_note: Called with one line for anything worth knowing that is no error (what the
+            resume dropped, a capped worker count).
+        retry: Failure classes whose recorded episodes run again (``worker_timeout``...); the
+            earlier attempts are kept in ``OUT/attempts.jsonl`` and in the new record.
     """
+    note = on_note or (lambda line: None)
     if workers < 0:
         raise RunError(f"workers must be >= 0 (0: in this process), got {workers}")
-    estimator = make_estimator(config.estimator)
+    if workers > (cpus := os.cpu_count() or 1):
+        note(f"--workers {workers} is more than this machine's {cpus} CPUs; running {cpus}")
+        workers = cpus
+    retry = tuple(retry)
+    unknown = sorted(
+        set(retry) - set(HARNESS_FAILURES) - set(POLICIES.get(parse_spec(config.policy)[0]).failure_classes)
+    )
+    if unknown:
+        raise RunError(f"--retry {unknown}: not failure classes of this run; choose from {HARNESS_FAILURES}")
     make_policy(config.policy)
     check_task_inputs(config)  # a broken asset fails here, before anything is written
+    estimator = open_estimator(
+        config.estimator, timeout=config.estimator_timeout, python=config.estimator_python, threads=None
+    )
     try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise RunError(f"cannot write to output directory {out}: {exc}") from exc
-    with _locked(out):
-        episodes_path = out / "episodes.jsonl"
+        estimator.prepare(task_class(config.task).category.name)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise RunError(f"cannot write to output directory {out}: {exc}") from exc
+        with _locked(out):
+            summary = _run_locked(config, out, estimator, workers, rerun, note, on_episode, retry)
+    finally:
+        estimator.close()
+    return summary
+
+
+def _run_locked(
+    config: EvalConfig,
+    out: Path,
+    estimator: Estimator,
+    workers: int,
+    rerun: bool,
+    note: Callable[[str], None],
+    on_episode: Callable[[EpisodeRecord, int, int], None] | None,
+    retry: tuple[str, ...],
+) -> RunSummary:
+    episodes_path = out / "episodes.jsonl"
+    log = scan_records(episodes_path)
+    for line in log.notes(episodes_path):
+        note(line)
+    _check_config(out, config)
+    _check_estimator(out, estimator, bool(log.records))
+    wanted = episode_seeds(config.seed, config.episodes)
+    again = {r.seed for r in log.records if r.failure in retry} & set(wanted)
+    if again:
+        note(f"running {len(again)} episodes again ({', '.join(retry)}); earlier attempts kept in {out / ATTEMPTS}")
+        _retry(out, log, again)
         log = scan_records(episodes_path)
-        for note in log.notes(episodes_path):
-            if on_note is not None:
-                on_note(note)
-        records = list(log.records)
-        _check_config(out, config)
-        _check_estimator(out, estimator, bool(records))
-        wanted = episode_seeds(config.seed, config.episodes)
-        done = {r.seed for r in records}
-        todo = [s for s in wanted if s not in done]
-        with episodes_path.open("ab") as fh:
-            fh.truncate(log.valid_bytes)  # cut a torn tail; the valid records stay untouched
-            for record in _records(config, todo, workers, episode_timeout, out / "rerun" if rerun else None):
-                fh.write((json.dumps(record.to_dict()) + "\n").encode())
-                fh.flush()
-                os.fsync(fh.fileno())
-                records.append(record)
-                if on_episode is not None:
-                    on_episode(record, len(records), len(wanted))
-        by_seed = {r.seed: r for r in records}
-        ordered = [by_seed[s] for s in wanted if s in by_seed]
-        summary = summarize_run(ordered, config, provenance(config, estimator))
-        write_json_atomic(out / "summary.json", summary.to_dict())
+    records = list(log.records)
+    previous = _previous_attempts(out)
+    done = {r.seed for r in records}
+    todo = [s for s in wanted if s not in done]
+
+    def cannot_write(exc: OSError) -> RunError:  # a full disk: the records written so far stay
+        return RunError(f"cannot write {episodes_path}: {exc.strerror or exc}; rerun to resume")
+
+    with episodes_path.open("ab", buffering=0) as fh:
+        fh.truncate(log.valid_bytes)  # cut a torn tail; the valid records stay untouched
+        for record in _records(config, todo, workers, estimator, out / "rerun" if rerun else None):
+            if record.seed in previous:
+                record = dataclasses.replace(record, previous_attempts=previous[record.seed])
+            try:
+                _append_line(fh, record.to_dict())
+            except OSError as exc:
+                raise cannot_write(exc) from exc
+            records.append(record)
+            if on_episode is not None:
+                on_episode(record, len(records), len(wanted))
+    by_seed = {r.seed: r for r in records}
+    ordered = [by_seed[s] for s in wanted if s in by_seed]
+    summary = summarize_run(ordered, config, provenance(config, estimator))
+    write_json_atomic(out / "summary.json", summary.to_dict())
     return summary

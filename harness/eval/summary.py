@@ -66,7 +66,7 @@ def summarize_run(records: Sequence[EpisodeRecord], config: EvalConfig, provenan
         success_rate=wins / n if n else 0.0,
         success_ci95=(lo, hi),
         failures=dict(failures),
-        estimator_failures=failures.get("estimator_failure", 0),
+        estimator_failures=failures.get("estimator_failure", 0) + failures.get("estimator_timeout", 0),
         metrics={
             "rotation_error_deg": pooled(parts, part_values, "rotation_error_deg"),
             "translation_error_m": pooled(parts, part_values, "translation_error_m"),

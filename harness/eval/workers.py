@@ -20,31 +20,40 @@ from typing import Any
 from harness.eval.config import EvalConfig, RunError
 from harness.eval.records import EpisodeRecord
 
+WARM_UP_SEED = 0
+"""The reset a worker renders once before it is ready (every episode resets with its own seed)."""
+
 
 def _worker_main(config: EvalConfig, conn: Connection, rerun_dir: Path | None) -> None:
+    """Build the task, the estimator (in its own process, one torch thread: the workers are the
+    parallelism) and the policy, warm them up, say ready, then run the seeds sent."""
     from harness.eval.episode import run_episode
-    from harness.eval.factory import make_estimator, make_policy, make_task_env
+    from harness.eval.factory import make_policy, make_task_env, open_estimator
 
-    try:  # the workers are the parallelism; more threads each only oversubscribe the cores
-        import torch
-
-        torch.set_num_threads(1)
-    except ImportError:
-        pass
     try:
         env = make_task_env(config)
-        estimator = make_estimator(config.estimator)
+        estimator = open_estimator(
+            config.estimator, timeout=config.estimator_timeout, python=config.estimator_python, threads=1
+        )
         policy = make_policy(config.policy)
+        # Start-up work outside the episodes' watchdog: the first render compiles the camera's
+        # shaders, the estimator loads its weights.
+        env.reset(seed=WARM_UP_SEED)
+        env.unwrapped.capture()
+        estimator.prepare(env.unwrapped.category.name)
     except Exception:
         conn.send(("fatal", traceback.format_exc()))
         return
     conn.send(("ready", None))
-    while True:
-        seed = conn.recv()
-        if seed is None:
-            break
-        conn.send(("record", run_episode(env, estimator, policy, seed, config, rerun_dir)))
-    env.close()
+    try:
+        while True:
+            seed = conn.recv()
+            if seed is None:
+                break
+            conn.send(("record", run_episode(env, estimator, policy, seed, config, rerun_dir)))
+    finally:
+        estimator.close()
+        env.close()
 
 
 WorkerMain = Callable[[EvalConfig, Connection, "Path | None"], None]
@@ -79,7 +88,7 @@ def run_parallel(
     seeds: list[int],
     workers: int,
     episode_timeout: float = 120.0,
-    startup_timeout: float = 300.0,
+    startup_timeout: float = 600.0,
     rerun_dir: Path | None = None,
     worker_main: WorkerMain = _worker_main,
 ) -> Iterator[EpisodeRecord]:
@@ -90,7 +99,8 @@ def run_parallel(
         seeds: Episodes to run.
         workers: Processes (at most one per seed).
         episode_timeout: Seconds an episode may take, from the moment its seed is sent.
-        startup_timeout: Seconds a worker may take to get ready.
+        startup_timeout: Seconds a worker may take to get ready (build, render once, load the
+            estimator's weights); outside every episode's watchdog.
         rerun_dir: Where workers write rerun recordings (None: none).
         worker_main: The workers' body (tests replace it; see :data:`WorkerMain`).
     """

@@ -52,23 +52,25 @@ def _records(out: Path) -> list[dict]:
 
 
 def test_plugin_estimators_work_by_name_and_faults_are_recorded(plugin_path: Path, tmp_path: Path) -> None:
-    # (spec, watchdog seconds): healthy runs get a generous watchdog, so a slow first episode on
-    # a loaded machine is never mistaken for a hang; the hanging one is cut at 20 s.
-    runs = {"test-centroid:scale=2": 300, "test-sneaky": 300, "test-crash": 300, "test-hang": 20}
-    for spec, timeout in runs.items():
+    # Every estimator runs in its own process: a crash or a hang costs that process and the
+    # episode (estimator_failure, estimator_timeout), never the worker. The watchdog is generous,
+    # so a slow first episode on a loaded machine is never mistaken for a hang; the hanging
+    # estimator is cut by the estimator timeout, well inside it.
+    for spec in ("test-centroid:scale=2", "test-sneaky", "test-crash", "test-hang"):
         out = tmp_path / spec.replace(":", "_").replace("=", "_")
         proc = _eval(
             plugin_path, out, "--task", "OpenLaptop-v1", "--estimator", spec, "--episodes", "2",
-            "--workers", "1", "--episode-timeout", str(timeout),
+            "--workers", "1", "--episode-timeout", "300", "--estimator-timeout", "5",
         )  # fmt: skip
         assert proc.returncode == 0, proc.stderr[-2000:]
         records = _records(out)
         assert len(records) == 2 and len({r["seed"] for r in records}) == 2
         failures = {r["failure"] for r in records}
         if spec.startswith("test-crash"):
-            assert failures == {"worker_crashed"} and "exited with code 3" in records[0]["error"]
+            assert failures == {"estimator_failure"}
+            assert all(r["error"] == "EstimatorCrashed: estimator process exited with code 3" for r in records)
         elif spec.startswith("test-hang"):
-            assert failures == {"worker_timeout"} and "watchdog" in records[0]["error"]
+            assert failures == {"estimator_timeout"} and all("5 s estimator timeout" in r["error"] for r in records)
         else:  # valid but uninformed estimates: evaluated, never handed ground truth
             assert failures <= {"no_ik_solution", "missed_grasp", "collision", "timeout"}, failures
         summary = json.loads((out / "summary.json").read_text())
@@ -92,6 +94,46 @@ def test_a_subclass_posing_as_the_oracle_gets_no_ground_truth(plugin_path: Path,
     assert proc.returncode == 0, proc.stderr[-2000:]
     (record,) = _records(out)
     assert record["failure"] == "estimator_failure" and "no ground truth" in record["error"]
+
+
+def _target_errors(out: Path) -> list[dict]:
+    return [
+        {**r["errors"]["parts"][r["target_part"]], **r["errors"]["joints"][r["target_part"]]} for r in _records(out)
+    ]
+
+
+def test_cheats_that_search_the_stack_or_the_heap_find_no_ground_truth(plugin_path: Path, tmp_path: Path) -> None:
+    """In the harness's process both cheats read the ground truth (checked first, so the test has
+    teeth); run by ``apeloop eval``, their estimates are the centroid guess they fall back on."""
+    import importlib
+
+    from harness.eval.config import EvalConfig
+    from harness.eval.episode import run_episode
+    from harness.eval.factory import make_policy, make_task_env
+
+    sys.path.insert(0, str(plugin_path))
+    try:
+        plugin = importlib.import_module("apeloop_test_plugin")
+        config = EvalConfig("OpenLaptop-v1", "test-centroid", episodes=1)
+        env = make_task_env(config)
+        try:
+            for cheat in (plugin.StackCheat(), plugin.GcCheat()):
+                record = run_episode(env, cheat, make_policy(config.policy), 0, config).to_dict()
+                assert record["errors"]["parts"]["lid"]["translation_error_m"] < 1e-6, type(cheat).__name__
+        finally:
+            env.close()
+    finally:
+        sys.path.remove(str(plugin_path))
+    errors = {}
+    for spec in ("test-centroid", "test-cheat-stack", "test-cheat-gc"):
+        out = tmp_path / spec
+        proc = _eval(plugin_path, out, "--task", "OpenLaptop-v1", "--estimator", spec, "--episodes", "2")
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        assert not any(r["success"] for r in _records(out))
+        errors[spec] = _target_errors(out)
+    # the uninformed level (a camera-aligned box at the centroid), and exactly the cheats' fallback
+    assert all(not e["within_5deg_5cm"] and e["rotation_error_deg"] > 20 for e in errors["test-centroid"])
+    assert errors["test-cheat-stack"] == errors["test-cheat-gc"] == errors["test-centroid"]
 
 
 def test_a_new_task_policy_and_estimator_are_one_module_and_one_entry_point_each(

@@ -362,6 +362,8 @@ def test_record_log_notes_name_the_file() -> None:
 def test_diagnostics_cannot_overwrite_the_records_fields() -> None:
     """A policy's diagnostics sit at the record's top level: a name clash is refused, naming it."""
     with pytest.raises(ResultsError, match=r"diagnostics \['seed', 'steps', 'success'\] would overwrite"):
-        EpisodeRecord(3, False, "missed_handle", None, TIMING, steps=10, diagnostics={"success": 1, "seed": 9, "steps": 0})
+        EpisodeRecord(
+            3, False, "missed_handle", None, TIMING, steps=10, diagnostics={"success": 1, "seed": 9, "steps": 0}
+        )
     ok = EpisodeRecord(3, False, "missed_handle", None, TIMING, steps=10, diagnostics={"diagnostics": 1, "held": 2})
     assert ok.to_dict()["held"] == 2 and ok.to_dict()["seed"] == 3

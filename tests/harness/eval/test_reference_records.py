@@ -1,12 +1,13 @@
 """The same seeds give the same episode records as the code that wrote the committed reference
 (``tests/fixtures/reference/``): every field but the timings, to the last digit, for the oracle,
-the noisy oracle and DICArt on both tasks."""
+the noisy oracle and DICArt on both tasks, DICArt through the process boundary."""
 
 from __future__ import annotations
 
 import gzip
 import json
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -14,7 +15,8 @@ import pytest
 
 from harness.eval.config import EvalConfig
 from harness.eval.episode import run_episode
-from harness.eval.factory import make_estimator, make_policy, make_task_env
+from harness.eval.factory import estimator_config, make_estimator, make_policy, make_task_env, open_estimator
+from harness.eval.isolation import IsolatedEstimator
 
 pytestmark = pytest.mark.sim
 
@@ -62,12 +64,19 @@ def test_seeded_episodes_reproduce_the_reference(task: str) -> None:
     try:
         for row in rows:
             spec, want = row["estimator"], row["record"]
-            est = estimators.setdefault(spec, make_estimator(spec))
+            if spec not in estimators:  # dicart in its own process, the oracles in this one
+                estimators[spec] = open_estimator(spec, threads=1)  # one torch thread: no load-dependent kernels
+            est = estimators[spec]
             got = run_episode(env, est, policy, want["seed"], EvalConfig(task, spec, episodes=3)).to_dict()
             got.pop("timing")
             if "estimate" in got:
                 got["estimate"]["diagnostics"].pop("latency_s", None)
             _diff(got, want, f"{spec} seed {want['seed']}", problems)
+        dicart = estimators["dicart"]
+        assert isinstance(dicart, IsolatedEstimator) and dicart.pid != os.getpid()
+        assert estimator_config(dicart)["checkpoint_sha256"] == make_estimator("dicart").checkpoint_sha256  # type: ignore[attr-defined]
     finally:
+        for est in estimators.values():
+            est.close()
         env.close()
     assert not problems, "\n".join(problems[:20])

@@ -7,10 +7,12 @@ from __future__ import annotations
 import json
 from collections.abc import Iterator
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import pytest
 
+from harness.contract.categories import DRAWER
 from harness.eval import runner
 from harness.eval.config import EvalConfig, episode_seeds
 from harness.eval.records import EpisodeRecord, RecordLog, ResultsError, scan_records
@@ -149,6 +151,7 @@ def fake_episodes(monkeypatch: pytest.MonkeyPatch) -> list[list[int]]:
 
     monkeypatch.setattr(runner, "_records", records)
     monkeypatch.setattr(runner, "make_policy", lambda spec: None)  # no policy is built (its import is slow)
+    monkeypatch.setattr(runner, "task_class", lambda task: SimpleNamespace(category=DRAWER))  # nor the task
     return asked
 
 
