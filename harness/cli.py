@@ -10,6 +10,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 from harness.contract.errors import ApeloopError
 from harness.contract.registry import COMMANDS, TASKS
@@ -68,6 +69,17 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def _load_runs(command: str, dirs: list[str]) -> list[Any]:
+    """Load results directories, telling on stderr what reading them dropped."""
+    from harness.eval.records import load_run
+
+    runs = [load_run(d) for d in dirs]
+    for run in runs:
+        for line in run.notes:
+            print(f"apeloop {command}: note: {line}", file=sys.stderr)
+    return runs
+
+
 def _cmd_report(args: argparse.Namespace) -> int:
     from harness.analysis.report import write_report
 
@@ -80,9 +92,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from harness.analysis.compare import compare_runs, to_markdown
-    from harness.eval.records import load_run
 
-    result = compare_runs([load_run(d) for d in args.dirs])
+    result = compare_runs(_load_runs("compare", args.dirs))
     print(to_markdown(result))
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=2))
@@ -107,10 +118,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 def _cmd_check(args: argparse.Namespace) -> int:
     from harness.analysis.gate import Baseline, check, make_baseline
-    from harness.eval.records import load_run, read_json
+    from harness.eval.records import read_json
     from harness.eval.runner import write_json_atomic
 
-    run = load_run(args.dir)
+    (run,) = _load_runs("check", [args.dir])
     if args.write_baseline:
         write_json_atomic(Path(args.baseline), make_baseline(run))
         print(f"wrote baseline {args.baseline}")

@@ -162,6 +162,8 @@ def write_report(run_dirs: list[Path], out: Path, sweep_dirs: list[Path] | None 
         "",
         f"{len(runs)} runs. Every number below is read from the runs' results files.",
         "",
+        *[f"- note: {line}" for r in runs for line in r.notes],
+        *([""] if any(r.notes for r in runs) else []),
         "## Success",
         "",
         "| task | estimator | episodes | success | 95 % CI | estimator failures | all parts 5°/5 cm | median estimate s | median episode s |",

@@ -366,6 +366,8 @@ class Run:
     path: Path
     summary: RunSummary
     records: list[EpisodeRecord]
+    notes: tuple[str, ...] = ()
+    """What reading it dropped (a torn last line, later copies of a seed), one line each."""
 
     @property
     def label(self) -> str:
@@ -391,7 +393,7 @@ def load_run(path: str | Path) -> Run:
     if not summary_path.is_file() or not episodes_path.is_file():
         raise ResultsError(f"{p}: not an apeloop eval results directory (needs summary.json and episodes.jsonl)")
     summary = RunSummary.from_dict(read_json(summary_path), str(summary_path))
-    records = scan_records(episodes_path).records
+    log = scan_records(episodes_path)
     seeds = set(summary.provenance.get("seeds", []))
-    records = [r for r in records if not seeds or r.seed in seeds]
-    return Run(p, summary, records)
+    records = [r for r in log.records if not seeds or r.seed in seeds]
+    return Run(p, summary, records, tuple(log.notes(episodes_path)))

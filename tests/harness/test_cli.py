@@ -103,3 +103,28 @@ def test_a_malformed_baseline_is_exit_2_naming_the_file(
     assert main(["check", str(run), "--baseline", str(bad)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and fragment in err[0] and str(bad) in err[0]
+
+
+@pytest.mark.sim
+@pytest.mark.parametrize(
+    "option, fragment",
+    [
+        ("checkpoint=/nonexistent.pt", "does not exist"),
+        ("checkpoint=CORRUPT", "not a usable DICArt checkpoint"),
+        ("checkpoint=LAPTOP", "is a 'laptop' model, not a 'drawer' one"),
+        ("hypotheses=100000", "hypotheses must be <= 64"),
+    ],
+)
+def test_a_checkpoint_or_option_that_would_fail_every_episode_fails_before_any_output(
+    option: str, fragment: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes(b"not a checkpoint")
+    laptop = Path(__file__).parents[2] / "dicart" / "checkpoints" / "laptop.pt"
+    option = option.replace("CORRUPT", str(corrupt)).replace("LAPTOP", str(laptop))
+    out = tmp_path / "out"
+    argv = ["eval", "--task", "OpenDrawer-v1", "--estimator", f"dicart:{option}", "--episodes", "2", "--out", str(out)]
+    assert main([*argv, "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and fragment in err[0]
+    assert not out.exists()

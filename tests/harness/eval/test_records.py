@@ -367,3 +367,19 @@ def test_diagnostics_cannot_overwrite_the_records_fields() -> None:
         )
     ok = EpisodeRecord(3, False, "missed_handle", None, TIMING, steps=10, diagnostics={"diagnostics": 1, "held": 2})
     assert ok.to_dict()["held"] == 2 and ok.to_dict()["seed"] == 3
+
+
+def test_load_run_tells_what_it_dropped(tmp_path: Path) -> None:
+    from harness.eval.records import load_run
+
+    rec = EpisodeRecord(5, True, None, None, TIMING).to_dict()
+    summary = {
+        "task": "OpenDrawer-v1", "estimator": "oracle", "episodes": 1, "successes": 1, "success_rate": 1.0,
+        "success_ci95": [0.2, 1.0], "failures": {}, "estimator_failures": 0, "metrics": {"all_parts_5deg_5cm": 1.0},
+        "per_part": {}, "per_joint": {}, "timing": {}, "provenance": {"seeds": [5]},
+    }  # fmt: skip
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+    (tmp_path / "episodes.jsonl").write_text(json.dumps(rec) + "\n" + json.dumps(rec) + "\n" + '{"seed": 6')
+    run = load_run(tmp_path)
+    assert [r.seed for r in run.records] == [5]
+    assert any("torn last line" in n for n in run.notes) and any("later copies of 1 seeds: [5]" in n for n in run.notes)
