@@ -103,27 +103,25 @@ def _target_errors(out: Path) -> list[dict]:
 
 
 def test_cheats_that_search_the_stack_or_the_heap_find_no_ground_truth(plugin_path: Path, tmp_path: Path) -> None:
-    """In the harness's process both cheats read the ground truth (checked first, so the test has
-    teeth); run by ``apeloop eval``, their estimates are the centroid guess they fall back on."""
-    import importlib
-
-    from harness.eval.config import EvalConfig
-    from harness.eval.episode import run_episode
-    from harness.eval.factory import make_policy, make_task_env
-
-    sys.path.insert(0, str(plugin_path))
-    try:
-        plugin = importlib.import_module("apeloop_test_plugin")
-        config = EvalConfig("OpenLaptop-v1", "test-centroid", episodes=1)
-        env = make_task_env(config)
-        try:
-            for cheat in (plugin.StackCheat(), plugin.GcCheat()):
-                record = run_episode(env, cheat, make_policy(config.policy), 0, config).to_dict()
-                assert record["errors"]["parts"]["lid"]["translation_error_m"] < 1e-6, type(cheat).__name__
-        finally:
-            env.close()
-    finally:
-        sys.path.remove(str(plugin_path))
+    """In the harness's process both cheats read the ground truth (checked first, in a fresh
+    interpreter whose only environment is the episode's, so the test has teeth); run by
+    ``apeloop eval``, their estimates are the centroid guess they fall back on."""
+    in_process = """
+import apeloop_test_plugin as plugin
+from harness.eval.config import EvalConfig
+from harness.eval.episode import run_episode
+from harness.eval.factory import make_policy, make_task_env
+config = EvalConfig("OpenLaptop-v1", "test-centroid", episodes=1)
+env = make_task_env(config)
+for cheat in (plugin.StackCheat(), plugin.GcCheat()):
+    record = run_episode(env, cheat, make_policy(config.policy), 0, config).to_dict()
+    print(type(cheat).__name__, record["errors"]["parts"]["lid"]["translation_error_m"])
+"""
+    env = dict(os.environ, PYTHONPATH=f"{plugin_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
+    proc = subprocess.run([sys.executable, "-c", in_process], env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    found = dict(line.split() for line in proc.stdout.strip().splitlines())
+    assert set(found) == {"StackCheat", "GcCheat"} and all(float(v) < 1e-6 for v in found.values()), found
     errors = {}
     for spec in ("test-centroid", "test-cheat-stack", "test-cheat-gc"):
         out = tmp_path / spec
