@@ -383,3 +383,15 @@ def test_load_run_tells_what_it_dropped(tmp_path: Path) -> None:
     run = load_run(tmp_path)
     assert [r.seed for r in run.records] == [5]
     assert any("torn last line" in n for n in run.notes) and any("later copies of 1 seeds: [5]" in n for n in run.notes)
+    assert all(n.startswith(str(tmp_path / "episodes.jsonl")) for n in run.notes)
+
+
+def test_earlier_attempts_round_trip() -> None:
+    attempts = [
+        {"seed": 4, "failure": "worker_timeout", "error": "episode exceeded the 8 s watchdog", "timing": TIMING}
+    ]
+    r = EpisodeRecord(4, True, None, None, TIMING, previous_attempts=attempts)
+    d = r.to_dict()
+    assert d["previous_attempts"] == attempts
+    assert EpisodeRecord.from_dict(d).previous_attempts == attempts
+    assert "previous_attempts" not in EpisodeRecord(4, True, None, None, TIMING).to_dict()

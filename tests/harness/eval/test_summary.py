@@ -208,3 +208,11 @@ def test_prismatic_axis_distance_is_not_a_failure() -> None:
     per = s.per_joint["drawer_0"]
     assert "axis_distance_error_m" not in per or per["axis_distance_error_m"] == MetricSummary(None, None, 0, 0)
     assert s.per_joint["lid"]["axis_distance_error_m"].failed == 2  # the crashed worker and the failed estimate
+
+
+def test_estimator_failures_count_raised_and_timed_out_estimates() -> None:
+    timing = {"estimate_s": 0.0, "policy_s": 0.0, "sim_s": 0.0, "episode_s": 0.0}
+    failures = ["estimator_failure", "estimator_timeout", "estimator_timeout", "worker_timeout", None]
+    records = [EpisodeRecord(i, f is None, f, None, timing) for i, f in enumerate(failures)]
+    s = summarize_run(records, CONFIG, {})
+    assert s.estimator_failures == 3 and s.failures["estimator_timeout"] == 2
