@@ -301,6 +301,8 @@ def _run_locked(
     previous = _previous_attempts(out)
     done = {r.seed for r in records}
     todo = [s for s in wanted if s not in done]
+    if workers > 0:  # the workers run their own estimators: free this one's process (and weights)
+        estimator.close()  # its resolved options and provenance stay readable for the summary
 
     def cannot_write(exc: OSError) -> RunError:  # a full disk: the records written so far stay
         return RunError(f"cannot write {episodes_path}: {exc.strerror or exc}; rerun to resume")
