@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
 from dicart.errors import CheckpointError, ConfigError
+from dicart.frames import FRAMES
 
 if TYPE_CHECKING:  # torch is imported where files are read and written: the configs alone stay cheap
     import torch
@@ -92,10 +93,9 @@ class TrainConfig:
     ``(seed, e)``, so a resumed run draws what the uninterrupted one would have.
 
     ``aug_deg``: every training sample is turned about its centroid by a fresh random rotation
-    of up to this angle (random axis), points and targets alike. The tasks place the camera
-    relative to the object, so camera-frame rotations span only a few degrees (a constant
-    predictor is 2.5 deg off on drawers); without the augmentation the network can sit near the
-    mean rotation instead of reading it from the geometry.
+    of up to this angle (random axis), points and targets alike, beyond the rotations the
+    task's own poses span (the first tasks' cameras rode with the object, and without it the
+    network could sit near the mean rotation instead of reading it from the geometry).
     """
 
     category: str  # a registered category (harness.contract.CATEGORIES): drawer, laptop
@@ -112,7 +112,9 @@ class TrainConfig:
     steps: int = 100  # T, diffusion steps
     bins: int = 360  # K, bins per pose token
     trans_range: float = 0.5  # translation tokens span [-range, range] metres per axis
-    uniform_mix: float = 0.0  # share of uniform bins in the noise (0: pure absorbing [MASK])
+    uniform_mix: float = 0.1  # share of uniform bins in the noise (0: pure absorbing [MASK])
+    score_clean: bool = True  # the token loss scores every position, the clean ones too (routing needs it)
+    frame: str = "gravity"  # the frame the model reads and predicts in (dicart.frames)
     label_sigma: float = 1.0  # width of the smooth labels, bins
     kin_weight: float = 5.0  # weight of the kinematic heads' loss beside the token loss
     seed: int = 0  # seeds the initial weights and every epoch's draws
@@ -124,6 +126,13 @@ class TrainConfig:
             raise ConfigError(f"need epochs, batch, steps >= 1, bins >= 2 and samples >= 0, got {self}")
         if not 0.0 <= self.uniform_mix < 1.0:
             raise ConfigError(f"uniform_mix must lie in [0, 1), got {self.uniform_mix}")
+        if self.frame not in FRAMES:
+            raise ConfigError(f"frame must be one of {FRAMES}, got {self.frame!r}")
+        if self.lr <= 0 or not 0 <= self.lr_min <= self.lr or self.label_sigma <= 0 or self.aug_deg < 0:
+            raise ConfigError(
+                f"need lr > 0, 0 <= lr_min <= lr, label_sigma > 0 and aug_deg >= 0, got lr={self.lr}, "
+                f"lr_min={self.lr_min}, label_sigma={self.label_sigma}, aug_deg={self.aug_deg}"
+            )
         if self.val_samples < 1 or not 1 <= self.val_reverse_steps <= self.steps:
             raise ConfigError(
                 f"need val_samples >= 1 and 1 <= val_reverse_steps <= steps ({self.steps}), got "
@@ -155,7 +164,14 @@ SHIPPED_RECIPES: dict[str, dict[str, Any]] = {
 }
 """The options of the shipped checkpoints' training runs (README: the training commands)."""
 
-LEGACY_TRAIN: dict[str, Any] = {"normals": False, "moments": False, "rot_weight": 0.0, "memory_points": 128}
+LEGACY_TRAIN: dict[str, Any] = {
+    "normals": False,
+    "moments": False,
+    "rot_weight": 0.0,
+    "memory_points": 128,
+    "score_clean": False,
+    "frame": "camera",
+}
 """TrainConfig values of checkpoints written before these fields existed."""
 
 LEGACY_NET: dict[str, Any] = {

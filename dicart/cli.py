@@ -18,6 +18,7 @@ from typing import Any
 
 from dicart.checkpoint import TrainConfig
 from dicart.data import SEED_BASE
+from dicart.frames import FRAMES
 from harness.contract import CATEGORIES
 
 _TRAIN_DEFAULTS = {f.name: f.default for f in dataclasses.fields(TrainConfig)}
@@ -57,6 +58,13 @@ def _cmd_train(args: argparse.Namespace) -> int:
         moments=args.moments,
         rot_weight=args.rot_weight,
         memory_points=args.memory_points,
+        lr=args.lr,
+        lr_min=args.lr_min,
+        aug_deg=args.aug_deg,
+        uniform_mix=args.uniform_mix,
+        score_clean=args.score_clean,
+        label_sigma=args.label_sigma,
+        frame=args.frame,
     )
     path = train(config, Path(args.data), Path(args.val), Path(args.out))
     print(f"wrote {path}")
@@ -79,6 +87,24 @@ def _cmd_bench_dicart(args: argparse.Namespace) -> int:
         )
     if args.json:
         Path(args.json).write_text(json.dumps(r, indent=2))
+    return 0
+
+
+def _cmd_fit_mean_pose(args: argparse.Namespace) -> int:
+    from dicart.data import load_dataset
+    from harness.estimators.mean_pose import STATS_DIR, fit
+
+    d = load_dataset(Path(args.data))
+    meta_path = Path(args.data) / "dataset.json"
+    meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
+    if meta.get("category", args.category) != args.category:
+        print(f"{args.data} holds {meta['category']!r} samples, not {args.category!r} ones", file=sys.stderr)
+        return 2
+    stats = fit(args.category, d["points"], d["poses"], d["extents"], d["axes"], d["pivots"], d["states"])
+    stats["data"] = meta
+    out = Path(args.out) if args.out else STATS_DIR / f"{args.category}.json"
+    out.write_text(json.dumps(stats, indent=1) + "\n")
+    print(f"wrote {out}: the means of {stats['samples']} samples")
     return 0
 
 
@@ -115,6 +141,15 @@ def register(subparsers: Any) -> None:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--out", required=True)
     p.set_defaults(func=_cmd_gen_data)
+    p = subparsers.add_parser(
+        "fit-mean-pose", help="the mean-pose estimator's statistics from a gen-data directory of the train split"
+    )
+    p.add_argument("--category", required=True, choices=categories)
+    p.add_argument("--data", required=True, help="gen-data directory of the train split")
+    p.add_argument(
+        "--out", default=None, help="default: the shipped harness/estimators/mean_pose_stats/<category>.json"
+    )
+    p.set_defaults(func=_cmd_fit_mean_pose)
     p = subparsers.add_parser("train", help="train DICArt on generated data (resumes from OUT/last.pt)")
     p.add_argument("--category", required=True, choices=categories)
     p.add_argument("--data", required=True, help="gen-data directory of the train split")
@@ -143,6 +178,30 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument(
         "--memory-points", type=int, default=d["memory_points"], help="point features the token denoiser attends to"
+    )
+    p.add_argument("--lr", type=float, default=d["lr"], help="Adam learning rate at the start of the cosine")
+    p.add_argument("--lr-min", type=float, default=d["lr_min"], help="learning rate at the end of the cosine")
+    p.add_argument(
+        "--aug-deg", type=float, default=d["aug_deg"], help="largest random rotation of a training sample (0: none)"
+    )
+    p.add_argument(
+        "--uniform-mix",
+        type=float,
+        default=d["uniform_mix"],
+        help="share of uniform bins in the diffusion noise (0: pure [MASK]; routing needs > 0 to revise tokens)",
+    )
+    p.add_argument(
+        "--score-clean",
+        action=argparse.BooleanOptionalAction,
+        default=d["score_clean"],
+        help="score the token loss at every position, the clean ones too (--no-score-clean: noisy ones only)",
+    )
+    p.add_argument("--label-sigma", type=float, default=d["label_sigma"], help="width of the smooth labels, bins")
+    p.add_argument(
+        "--frame",
+        choices=list(FRAMES),
+        default=d["frame"],
+        help="frame the model reads and predicts in (gravity: the camera turned into the world's axes)",
     )
     p.add_argument("--batch", type=int, default=d["batch"])
     p.add_argument("--seed", type=int, default=d["seed"])

@@ -5,7 +5,8 @@ random instances of the split, object poses, joint states and camera poses exact
 draws them (each sample is one seeded reset of the category's task), optionally with depth
 noise. Each sample keeps the masked object point cloud the task's ``observe_labelled()`` gives
 (the observation evaluation hands an estimator; camera frame), its per-point part labels and
-the ground truth in the camera frame: part poses, extents, joint axes, pivots and states.
+the ground truth in the camera frame: part poses, extents, joint axes, pivots and states, and
+the camera's extrinsics.
 
 Samples are written in shards ``shard_00000.npz`` (compressed) of ``shard_size`` samples; a
 shard is written to a temporary name and renamed when complete, so an interrupted run resumes
@@ -83,7 +84,8 @@ def _render_shard(config: GenConfig, shard: int) -> dict[str, np.ndarray]:
     envs: dict[str, Any] = {}
     lo, hi = shard * config.shard_size, min(config.samples, (shard + 1) * config.shard_size)
     out: dict[str, list[Any]] = {
-        k: [] for k in ("points", "labels", "poses", "extents", "axes", "pivots", "states", "seeds", "noisy")
+        k: []
+        for k in ("points", "labels", "poses", "extents", "axes", "pivots", "states", "extrinsics", "seeds", "noisy")
     }
     for k in range(lo, hi):
         seed = SEED_BASE[config.split] + k
@@ -105,6 +107,7 @@ def _render_shard(config: GenConfig, shard: int) -> dict[str, np.ndarray]:
         out["axes"].append(np.stack([j.axis for j in gt.joints]).astype(np.float32))
         out["pivots"].append(np.stack([j.pivot for j in gt.joints]).astype(np.float32))
         out["states"].append(np.array([j.state for j in gt.joints], dtype=np.float32))
+        out["extrinsics"].append(np.asarray(obs.extrinsics, dtype=np.float64))
         out["seeds"].append(seed)
         out["noisy"].append(noisy)
     for env in envs.values():
@@ -166,7 +169,8 @@ def load_dataset(directory: Path) -> dict[str, np.ndarray]:
     """All shards of a dataset concatenated, for N samples of M points, P parts, J = P - 1 joints
     (camera frame, metres): ``points`` (N, M, 3) float32, ``labels`` (N, M) int16 part index,
     ``poses`` (N, P, 4, 4), ``extents`` (N, P, 3), ``axes`` and ``pivots`` (N, J, 3), ``states``
-    (N, J) (float32), ``seeds`` (N,) int, ``noisy`` (N,) bool.
+    (N, J) (float32), ``extrinsics`` (N, 4, 4) float64 world-to-camera (OpenCV), ``seeds`` (N,)
+    int, ``noisy`` (N,) bool.
 
     Raises:
         DataError: the directory holds no finished shard.

@@ -1,5 +1,5 @@
 """DICArt as an apeloop estimator:
-``--estimator dicart[:steps=100,hypotheses=1,reverse=flow,coupling=on,checkpoint=PATH,seed=0]``.
+``--estimator dicart[:steps=100,hypotheses=1,reverse=flow,tau=1,coupling=on,checkpoint=PATH,seed=0]``.
 
 This module only translates between the data contract and the model: the observation's point
 cloud becomes the network's input, the decoded tokens and the kinematic heads become an
@@ -20,23 +20,25 @@ import torch
 
 from dicart.checkpoint import TrainConfig
 from dicart.errors import DICArtError, DICArtEstimatorError
-from dicart.model import DICArtNet, DiscreteDiffusion, PoseTokenizer, couple, load_network, point_normals, signed_angle
+from dicart.frames import model_rotation
+from dicart.model import (
+    REVERSE_PROCESSES,
+    DICArtNet,
+    DiscreteDiffusion,
+    PoseTokenizer,
+    couple,
+    load_network,
+    point_normals,
+    signed_angle,
+)
 from harness.contract import CATEGORIES, ArticulationEstimate, CategorySpec, Estimator, Joint, Observation, Part
-from harness.contract.geometry import make_pose
+from harness.contract.geometry import chordal_mean, make_pose
 
 CHECKPOINT_DIR = Path(__file__).parent / "checkpoints"
 """The shipped checkpoints, ``<category>.pt``."""
 MAX_HYPOTHESES = 64
 """More samples per observation than this is refused: on a 2-core CPU one estimate with 256
 hypotheses took 81 s (0.95 GB), far beyond an episode's watchdog."""
-
-
-def mean_rotation(rotations: np.ndarray) -> np.ndarray:
-    """Chordal L2 mean (3, 3) of rotations (H, 3, 3): the projection of their sum onto SO(3),
-    the rotation nearest (Frobenius norm) to all of them together."""
-    u, _, vt = np.linalg.svd(rotations.sum(axis=0))
-    d = np.sign(np.linalg.det(u @ vt))
-    return u @ np.diag([1.0, 1.0, d]) @ vt
 
 
 def to_estimate(
@@ -50,7 +52,7 @@ def to_estimate(
 ) -> tuple[tuple[Part, ...], tuple[Joint, ...]]:
     """Parts and joints (camera frame) of H decoded hypotheses.
 
-    Every part's pose is the mean of its hypotheses: :func:`mean_rotation` of the rotations,
+    Every part's pose is the mean of its hypotheses: :func:`~harness.contract.geometry.chordal_mean` of the rotations,
     the mean translation, plus the centroid. A joint's axis is the axis head's (turned by the
     parent's rotation for ``axis_frame="parent"``), its pivot the pivot head's plus the
     centroid; its state is the slide head's (prismatic) or the signed angle of the motion axis
@@ -75,7 +77,7 @@ def to_estimate(
     """
     kin = {k: v.mean(axis=0) for k, v in kin.items()}  # (J, ...) averaged over hypotheses
     names, kind = spec.parts, spec.joint_type
-    poses = [make_pose(mean_rotation(rot[:, p]), trans[:, p].mean(axis=0) + centroid) for p in range(len(names))]
+    poses = [make_pose(chordal_mean(rot[:, p]), trans[:, p].mean(axis=0) + centroid) for p in range(len(names))]
     joints, parts = [], [Part(names[0], poses[0], kin["extents"][0])]
     for j, child in enumerate(names[1:]):
         u = kin["axis"][j]
@@ -116,7 +118,10 @@ class DICArtEstimator(Estimator):
         checkpoint: Model file; default ``dicart/checkpoints/<category>.pt``.
         steps: Reverse diffusion steps (at most the checkpoint's T).
         hypotheses: Samples per observation, aggregated (rotation mean on SO(3), mean translation).
-        reverse: ``flow`` (the flow decider) or ``vanilla`` (D3PM posterior step).
+        reverse: ``flow`` (the flow decider, routing by confidence), ``commit`` (the paper's
+            equations as written: under [MASK] noise an argmax commitment) or ``vanilla``
+            (D3PM posterior step); see :mod:`dicart.model.diffusion`.
+        tau: ``flow``: scale of the Gumbel noise on the routing confidences (0: deterministic).
         coupling: ``on`` (children from parent pose + joint) or ``off`` (independent parts).
         seed: Mixed with the episode seed.
 
@@ -131,11 +136,14 @@ class DICArtEstimator(Estimator):
         steps: int = 100,
         hypotheses: int = 1,
         reverse: str = "flow",
+        tau: float = 1.0,
         coupling: str = "on",
         seed: int = 0,
     ) -> None:
-        if reverse not in ("flow", "vanilla"):
-            raise DICArtEstimatorError(f"dicart: reverse must be 'flow' or 'vanilla', got {reverse!r}")
+        if reverse not in REVERSE_PROCESSES:
+            raise DICArtEstimatorError(f"dicart: reverse must be one of {REVERSE_PROCESSES}, got {reverse!r}")
+        if not 0.0 <= float(tau) < float("inf"):
+            raise DICArtEstimatorError(f"dicart: tau must be a finite number >= 0, got {tau!r}")
         if coupling not in ("on", "off"):
             raise DICArtEstimatorError(f"dicart: coupling must be 'on' or 'off', got {coupling!r}")
         if steps < 1 or hypotheses < 1:
@@ -143,7 +151,7 @@ class DICArtEstimator(Estimator):
         if hypotheses > MAX_HYPOTHESES:
             raise DICArtEstimatorError(f"dicart: hypotheses must be <= {MAX_HYPOTHESES}, got {hypotheses}")
         self.checkpoint, self.steps, self.hypotheses = checkpoint, int(steps), int(hypotheses)
-        self.reverse, self.coupling, self.seed = reverse, coupling, int(seed)
+        self.reverse, self.tau, self.coupling, self.seed = reverse, float(tau), coupling, int(seed)
         paths = [Path(checkpoint)] if checkpoint else sorted(CHECKPOINT_DIR.glob("*.pt"))
         # provenance: which weights produced a run's estimates
         self.checkpoint_sha256 = ",".join(f"{p.name}={_sha256(p)[:16]}" for p in paths if p.is_file())
@@ -195,6 +203,8 @@ class DICArtEstimator(Estimator):
         pts = np.asarray(obs.points, dtype=np.float64)
         if len(pts) == 0:
             raise DICArtEstimatorError("dicart: empty point cloud")
+        frame = model_rotation(m.config.frame, obs.extrinsics)  # camera -> model frame
+        pts = pts @ frame.T
         centroid = pts.mean(axis=0)
         x = torch.tensor(pts - centroid, dtype=torch.float32)[None].expand(h, -1, -1)  # (H, N, 3)
         normals = point_normals(torch.tensor(pts, dtype=torch.float32)[None]) if net.config.normals else None
@@ -206,10 +216,15 @@ class DICArtEstimator(Estimator):
             self.reverse,
             min(self.steps, m.config.steps),
             self._gen,
+            self.tau,
         )
         rot, trans = m.tokenizer.decode_probs(probs.numpy())  # (H, P, 3, 3), (H, P, 3)
         kin = {k: v.numpy() for k, v in net.kinematics(g).items()}  # (H, J, ...)
         parts, joints = to_estimate(spec, rot, trans, kin, centroid, net.config.axis_frame, self.coupling)
+        back = make_pose(frame.T, np.zeros(3))  # model -> camera frame
         return ArticulationEstimate(
-            obs.category, parts, joints, {"latency_s": time.perf_counter() - t0, "hypotheses": h}
+            obs.category,
+            tuple(p.transformed(back) for p in parts),
+            tuple(j.transformed(back) for j in joints),
+            {"latency_s": time.perf_counter() - t0, "hypotheses": h},
         )

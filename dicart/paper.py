@@ -28,6 +28,17 @@ PAPER_ARTIMAGE: dict[str, dict[str, list[float]]] = {
 }
 
 
+POSE_DISTRIBUTION_NOTE = (
+    "Not a like-for-like comparison: ArtImage renders each object from viewpoints spread around it, "
+    "with its own instances, and reports means over its test set. apeloop's closed-loop tasks view "
+    "the object from one camera fixed to the robot's table (3 cm jitter), the object turned by up to "
+    "35 degrees on the table (a constant guess is about 17 degrees off in the camera frame: see "
+    "mean-pose); `--viewpoint wide` draws viewpoints around the object instead (azimuth +-75, "
+    "elevation 15-65 degrees, 0.7-1.3 m)."
+)
+"""How the tasks' pose distribution differs from ArtImage's: printed under every comparison."""
+
+
 def _category_of_task(task: str) -> str | None:
     return next((n for n in CATEGORIES.names() if CATEGORIES.get(n).task_id == task), None)
 
@@ -78,4 +89,4 @@ def to_markdown(summary: RunSummary, rows: list[dict[str, Any]]) -> str:
         f"| {r['item']} | {r['error']} | {f(r['mean'])} | {f(r['median'])} | {r['failed']} | {r['paper_mean']} | {'yes' if r['meets'] else 'no'} |"
         for r in rows
     ]
-    return "\n".join(lines)
+    return "\n".join([*lines, "", POSE_DISTRIBUTION_NOTE])

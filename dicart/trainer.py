@@ -5,10 +5,10 @@
 then per epoch :func:`run_epoch` (the cosine :func:`learning_rate`, :func:`augment`,
 :func:`batch_losses`), :func:`validate`, :func:`save_epoch` and :func:`plot_curves`.
 
-Every epoch saves ``OUT/last.pt`` (model, optimiser, epoch, config; resumed automatically after
-a kill) and ``OUT/model.pt`` (weights and config only: the file the estimator loads), then logs
-the losses and validation errors to ``OUT/log.jsonl``, plotted in ``OUT/curves.png``. Checkpoints
-hold tensors and JSON text only (see :mod:`dicart.checkpoint`).
+Every epoch saves ``OUT/last.pt`` (model, optimiser, epoch, config; resumed after a kill) and
+``OUT/model.pt`` (weights and config: what the estimator loads; tensors and JSON text only, see
+:mod:`dicart.checkpoint`), and logs losses and validation errors to ``OUT/log.jsonl`` and
+``OUT/curves.png``.
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ import torch
 from dicart.checkpoint import TrainConfig, save_checkpoint
 from dicart.data import load_dataset
 from dicart.errors import CheckpointError, ConfigError, DataError
+from dicart.frames import to_model_frame
 from dicart.model.diffusion import DiscreteDiffusion
 from dicart.model.kinematics import head_targets, kin_loss
 from dicart.model.network import DICArtNet, load_network, point_normals
@@ -141,7 +142,8 @@ def batch_losses(
     xt = diffusion.q_sample(batch["tokens"], t, gen)
     memory, g = net.encode(batch["points"], batch.get("normals"))
     logits = net.denoise(xt, t, memory, g)
-    l_tok = diffusion.loss(logits, batch["tokens"], xt, t, tok.soft_labels(batch["tokens"], config.label_sigma))
+    labels = tok.soft_labels(batch["tokens"], config.label_sigma)
+    l_tok = diffusion.loss(logits, batch["tokens"], xt, t, labels, config.score_clean)
     l_kin = kin_loss(net.kinematics(g), batch, kind, config.rot_weight)
     return l_tok, l_kin
 
@@ -180,6 +182,9 @@ def load_training_data(
     for directory, d in ((train_dir, raw), (val_dir, raw_val)):
         if d["poses"].shape[1] != len(spec.parts):
             raise DataError(f"{directory}: samples of {d['poses'].shape[1]} parts, a {spec.name} has {len(spec.parts)}")
+        if config.frame != "camera" and "extrinsics" not in d:  # data written before gen-data stored them
+            raise DataError(f"{directory}: no camera extrinsics for the {config.frame!r} frame; rerun gen-data")
+    raw, raw_val = to_model_frame(raw, config.frame), to_model_frame(raw_val, config.frame)
     train = prepare(raw, spec.joint_type, tok, config.normals)
     return TrainingData(train, prepare(raw_val, spec.joint_type, tok, config.normals), meta)
 
@@ -198,8 +203,7 @@ def learning_rate(config: TrainConfig, epoch: int, batch: int, batches_per_epoch
 
 
 def _trim_log(path: Path, start: int) -> None:
-    """Keep the log entries of the epochs the checkpoint holds (a kill may fall between the two);
-    the kept lines replace the file atomically."""
+    """Keep the log entries of the epochs the checkpoint holds (a kill may fall between), atomically."""
     if path.exists():
         kept = []
         for ln in (ln for ln in path.read_text().splitlines() if ln.strip()):

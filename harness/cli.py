@@ -40,6 +40,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         episode_timeout=args.episode_timeout,
         estimator_timeout=args.estimator_timeout,
         estimator_python=args.estimator_python,
+        viewpoint=args.viewpoint,
     )
     bar = tqdm(total=episodes, desc=f"{args.task} {args.estimator}", unit="ep", disable=args.quiet)
     wins = 0
@@ -176,6 +177,11 @@ def _add_core_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--split", default="test")
     p.add_argument("--depth-noise", default="none")
     p.add_argument(
+        "--viewpoint",
+        default="rig",
+        help="camera: rig (fixed to the robot's table, default) or wide (around the object, for estimator benchmarks)",
+    )
+    p.add_argument(
         "--asset", default=None, help="evaluate on your own URDF directory (PartNet-Mobility layout + apeloop.json)"
     )
     p.add_argument("--out", required=True)
@@ -209,7 +215,7 @@ def _add_core_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", default=None, help="also write the comparison as JSON")
     p.set_defaults(func=_cmd_compare)
     p = sub.add_parser("sweep", help="tolerance curves: the noisy oracle over a grid of injected errors")
-    p.add_argument("--task", nargs="+", default=["OpenDrawer-v1", "OpenLaptop-v1"])
+    p.add_argument("--task", nargs="+", default=["OpenDrawer-v2", "OpenLaptop-v2"])
     p.add_argument("--episodes", type=int, default=20)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=0)

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # DICArt benchmark: the numbers the project reports for its estimator.
-#   - closed loop, 100 held-out test episodes (seed 0) per task, the same seeds for oracle,
-#     dicart (flow reverse, coupling on) and the ablations reverse=vanilla and coupling=off;
+#   - closed loop, 100 held-out test episodes (seed 0) per task, the same seeds for oracle (the
+#     ceiling), mean-pose (the floor), dicart (flow reverse with routing, coupling on) and the
+#     ablations reverse=commit (the paper's equations as written: argmax commitment),
+#     reverse=vanilla (D3PM) and coupling=off;
 #   - pose accuracy beside the paper's ArtImage numbers (apeloop accuracy);
 #   - paired comparisons per task and the report;
 #   - estimate latency at 100 reverse steps, one hypothesis, and its share of an episode.
@@ -19,7 +21,7 @@ for category in $CATEGORIES; do
   task=$(.venv/bin/apeloop list categories | awk -v c="$category" '$1 == c {print $2}')
   [ -n "$task" ] || { echo "unknown category $category" >&2; exit 2; }
   dirs=()
-  for estimator in oracle dicart dicart:reverse=vanilla dicart:coupling=off; do
+  for estimator in oracle mean-pose dicart dicart:reverse=commit dicart:reverse=vanilla dicart:coupling=off; do
     name="$task-${estimator//[:=,]/-}"
     .venv/bin/apeloop eval --task "$task" --estimator "$estimator" --episodes "$EPISODES" --workers "$WORKERS" \
       --out "$OUT/$name"
@@ -29,5 +31,5 @@ for category in $CATEGORIES; do
   .venv/bin/apeloop bench-dicart --category "$category" --steps 100 --hypotheses 1 --repeats 20 --episodes 10 \
     --threads "$WORKERS" --json "$OUT/latency-$category.json"
 done
-.venv/bin/apeloop accuracy "$OUT"/*-dicart* --json "$OUT/accuracy.json" | tee "$OUT/accuracy.md"
-.venv/bin/apeloop report "$OUT"/*-v1-* --out "$OUT/report"
+.venv/bin/apeloop accuracy "$OUT"/*-dicart* "$OUT"/*-mean-pose --json "$OUT/accuracy.json" | tee "$OUT/accuracy.md"
+.venv/bin/apeloop report "$OUT"/*-v2-* --out "$OUT/report"

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Set up (idempotent), then apeloop's main job with the shipped defaults: a closed-loop
-# evaluation of DICArt (the shipped checkpoints, 100 reverse steps) beside the oracle on both
+# evaluation of DICArt (the shipped checkpoints, 100 reverse steps) beside the oracle (the ceiling)
+# and mean-pose (the floor: the category's mean pose at the observed centroid) on both
 # tasks (held-out test instances, the same seeds), then the report with the paired comparison.
 # Rerunning resumes: episodes already recorded are kept, none are repeated.
 set -euo pipefail
@@ -8,12 +9,12 @@ cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 EPISODES=${EPISODES:-20}
 dirs=()
-for task in OpenDrawer-v1 OpenLaptop-v1; do
-  for estimator in oracle dicart; do
+for task in OpenDrawer-v2 OpenLaptop-v2; do
+  for estimator in oracle mean-pose dicart; do
     .venv/bin/apeloop eval --task "$task" --estimator "$estimator" --episodes "$EPISODES" --workers 2 \
       --out "runs/$task-$estimator"
     dirs+=("runs/$task-$estimator")
   done
 done
 .venv/bin/apeloop report "${dirs[@]}" --out runs/report
-.venv/bin/apeloop accuracy runs/*-v1-dicart | tee runs/report/accuracy.md
+.venv/bin/apeloop accuracy runs/*-v2-dicart | tee runs/report/accuracy.md

@@ -30,7 +30,7 @@ if TYPE_CHECKING:
     from tasks.sensing import Capture
 
 TASK_IDS: tuple[str, ...] = (DRAWER.task_id, LAPTOP.task_id)
-"""Ids of apeloop's own tasks (``OpenDrawer-v1``, ``OpenLaptop-v1``), from their categories."""
+"""Ids of apeloop's own tasks (``OpenDrawer-v2``, ``OpenLaptop-v2``), from their categories."""
 
 _LAZY = {
     "ArticulatedTaskEnv": "tasks.base",

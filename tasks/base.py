@@ -26,15 +26,18 @@ from mani_skill.utils import sapien_utils
 from mani_skill.utils.structs.types import SimConfig
 
 from harness.contract import ArticulationEstimate, CategorySpec, Goal, Joint, Observation, Part, RobotState
-from harness.contract.geometry import FloatArray, invert_pose, make_pose, pose_from_wxyz, rot_z
+from harness.contract.geometry import FloatArray, invert_pose, pose_from_wxyz
 from tasks.assets.asset import Asset, ProceduralAsset
 from tasks.assets.build import to_sapien_pose
+from tasks.assets.fit import check_fit
 from tasks.assets.splits import SPLIT_SIZE, make_instance
 from tasks.assets.urdf import UrdfAsset, UrdfError, load_urdf_asset
 from tasks.errors import TaskError
 from tasks.noise import make_depth_noise
+from tasks.placement import beyond_limits, episode_instance, seeded_rng
 from tasks.points import DEFAULT_POINTS, object_points, visible_ratios
 from tasks.sensing import CAMERA, CameraTaskEnv, Capture
+from tasks.viewpoints import VIEWPOINTS, WIDE_VIEWPOINT, CameraRig
 
 # The Panda stands on a pedestal 0.35 m below the table top, just off the table's near edge:
 # from there its hand points horizontally at handles 0.15-0.55 m above the table.
@@ -56,6 +59,8 @@ class ArticulatedTaskEnv(CameraTaskEnv):
         asset: A fixed object: an :class:`~tasks.assets.asset.Asset`, or the directory of a
             user URDF asset (see :mod:`tasks.assets.urdf`).
         depth_noise: Depth-noise preset (:mod:`tasks.noise`).
+        viewpoint: ``rig`` (the camera fixed to the robot's table, the default) or ``wide``
+            (viewpoints drawn around the object; see :data:`VIEWPOINTS`).
         camera_width: Depth camera width, pixels.
         camera_height: Depth camera height, pixels.
         robot_uids: Only ``panda``.
@@ -66,14 +71,14 @@ class ArticulatedTaskEnv(CameraTaskEnv):
 
     Raises:
         TaskError: an unknown split, an instance outside it, an asset of another category,
-            an unknown noise preset or ``num_envs != 1``.
+            an unknown noise preset or viewpoint, or ``num_envs != 1``.
     """
 
     SUPPORTED_ROBOTS: ClassVar[list[str]] = ["panda"]
     category: ClassVar[CategorySpec]
     """The object category the task evaluates (parts, joint type, task id)."""
-    CAMERA_EYE: ClassVar[tuple[float, float, float]] = (0.8, 0.45, 0.5)
-    """Nominal camera position in the root part's canonical frame, metres (looks at its centre)."""
+    CAMERA_RIG: ClassVar[CameraRig]
+    """Where the depth camera is mounted (world frame, fixed to the robot's table)."""
     success_amount: float = 1.0
     agent: Panda
 
@@ -84,6 +89,7 @@ class ArticulatedTaskEnv(CameraTaskEnv):
         instance: int | None = None,
         asset: Asset | str | os.PathLike[str] | None = None,
         depth_noise: str = "none",
+        viewpoint: str = "rig",
         camera_width: int = 320,
         camera_height: int = 240,
         robot_uids: str = "panda",
@@ -95,8 +101,8 @@ class ArticulatedTaskEnv(CameraTaskEnv):
             raise TaskError(f"unknown split {split!r}; choose one of {sorted(SPLIT_SIZE)}")
         if instance is not None and not 0 <= instance < SPLIT_SIZE[split]:
             raise TaskError(f"instance {instance} outside split {split!r} (0..{SPLIT_SIZE[split] - 1})")
-        if isinstance(asset, str | os.PathLike):
-            asset = self._load_user_asset(asset)
+        if isinstance(asset, str | os.PathLike):  # this instance's success amount (the laptop's: success_angle)
+            asset = self._load_user_asset(asset, getattr(self, "success_angle", self.__dict__.get("success_amount")))
         if asset is not None and asset.category != self.category.name:
             raise TaskError(
                 f"asset {asset.instance_id!r} is a {asset.category!r}; this task needs a {self.category.name!r}"
@@ -104,6 +110,9 @@ class ArticulatedTaskEnv(CameraTaskEnv):
         self.split = split
         self.instance = instance
         self.fixed_asset = asset
+        if viewpoint not in VIEWPOINTS:
+            raise TaskError(f"unknown viewpoint {viewpoint!r}; choose one of {list(VIEWPOINTS)}")
+        self.viewpoint = viewpoint
         self.noise = make_depth_noise(depth_noise)
         self.camera_size = (int(camera_width), int(camera_height))
         self.robot_init_qpos_noise = robot_init_qpos_noise
@@ -118,8 +127,9 @@ class ArticulatedTaskEnv(CameraTaskEnv):
                 "apeloop tasks run one environment per process (num_envs=1); use the harness's workers to parallelise"
             )
         if reconfiguration_freq is None:
-            # A new procedural instance may be drawn every episode; a fixed one never changes.
-            reconfiguration_freq = 0 if (asset is not None or instance is not None) else 1
+            # A new procedural instance (or a user asset's scale) may be drawn every episode.
+            fixed = asset is not None and getattr(asset, "scale_range", None) is None
+            reconfiguration_freq = 0 if (fixed or instance is not None) else 1
         super().__init__(*args, robot_uids=robot_uids, reconfiguration_freq=reconfiguration_freq, **kwargs)
 
     @classmethod
@@ -130,25 +140,20 @@ class ArticulatedTaskEnv(CameraTaskEnv):
             path: Directory of a URDF asset (see :mod:`tasks.assets.urdf`).
 
         Raises:
-            UrdfError: (a :class:`TaskError`) the asset cannot be loaded or is of another
-                category; the one-line message names the file.
+            UrdfError: (a :class:`TaskError`) the asset cannot be loaded or does not fit the
+                category (its parts, its joint ranges); the one-line message names the file.
         """
         cls._load_user_asset(path)
 
     @classmethod
-    def _load_user_asset(cls, path: str | os.PathLike[str]) -> UrdfAsset:
+    def _load_user_asset(cls, path: str | os.PathLike[str], success_amount: float | None = None) -> UrdfAsset:
         try:
             asset = load_urdf_asset(path)
         except UrdfError as exc:
             if "\n" not in str(exc):
                 raise
             raise UrdfError(" ".join(str(exc).split())) from exc  # one line, for the command line
-        if asset.category != cls.category.name:
-            raise UrdfError(
-                f"{path}: the asset is a {asset.category!r} ('category' of its mapping file); "
-                f"{cls.category.task_id} needs a {cls.category.name!r}"
-            )
-        return asset
+        return check_fit(asset, cls.category, success_amount, path)  # its category, parts and joint ranges
 
     # ------------------------------------------------------------------ configuration
     @property
@@ -169,6 +174,8 @@ class ArticulatedTaskEnv(CameraTaskEnv):
         super()._load_agent(options, sapien.Pose(p=ROBOT_BASE.tolist()))
 
     def _choose_asset(self) -> Asset:
+        if isinstance(self.fixed_asset, UrdfAsset) and self.fixed_asset.scale_range:  # scale: episode seed stream 3
+            return self.fixed_asset.at_scale(float(self._seeded_rng(3).uniform(*self.fixed_asset.scale_range)))
         if self.fixed_asset is not None:
             return self.fixed_asset
         index = self.instance
@@ -215,6 +222,17 @@ class ArticulatedTaskEnv(CameraTaskEnv):
         """The part to open."""
         raise NotImplementedError
 
+    def _sample_camera(self, rng: np.random.Generator, centre: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The camera's eye and look-at point (world frame) for this episode.
+
+        ``rig``: the task's :attr:`CAMERA_RIG` with its jitter; the object moves and turns in
+        front of a fixed camera, as in a lab. ``wide``: a viewpoint drawn around the object
+        (:data:`WIDE_VIEWPOINT`), for benchmarks of the estimator alone.
+        """
+        if self.viewpoint == "rig":
+            return self.CAMERA_RIG.sample(rng)
+        return WIDE_VIEWPOINT.sample(rng, centre, np.asarray(self.CAMERA_RIG.eye) - np.asarray(self.CAMERA_RIG.target))
+
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict[str, Any]) -> None:
         rng = self._seeded_rng(1)
         with torch.device(self.device):
@@ -231,9 +249,7 @@ class ArticulatedTaskEnv(CameraTaskEnv):
             noise = rng.normal(0.0, self.robot_init_qpos_noise, size=9) * np.r_[np.ones(7), 0, 0]
             self.agent.reset(torch.tensor((PANDA_REST + noise)[None], dtype=torch.float32))
             self.agent.robot.set_pose(sapien.Pose(p=ROBOT_BASE.tolist()))
-            centre = root[:3, 3]
-            eye = root[:3, :3] @ np.asarray(self.CAMERA_EYE) + centre + rng.uniform(-0.05, 0.05, size=3)
-            look = centre + rng.uniform(-0.03, 0.03, size=3)
+            eye, look = self._sample_camera(rng, root[:3, 3])
             self._sensors[CAMERA].camera.set_local_pose(sapien_utils.look_at(eye.tolist(), look.tolist()).sp)
         self._noise_rng = self._seeded_rng(2)
         self._robot_base: np.ndarray | None = None  # read on first use: the base does not move
@@ -358,25 +374,17 @@ class ArticulatedTaskEnv(CameraTaskEnv):
             "gt_joint_states": torch.tensor(np.array([[j.state for j in gt.joints]])),
             "target_index": torch.tensor([self.asset.part_names.index(self.target_part)]),
             "progress": torch.tensor([self.progress()]),
+            "unstable": torch.tensor([self.unstable()]),
         }
+
+    def unstable(self) -> bool:
+        """The simulation blew up: a joint state not finite or past its limits (see
+        :func:`tasks.placement.beyond_limits`). The episode then fails as ``sim_unstable``."""
+        lim = self.object.get_qlimits()[0].cpu().numpy().astype(np.float64) - self._lower[:, None]
+        return beyond_limits(self.joint_states(), lim)
 
     def compute_dense_reward(self, obs: Any, action: torch.Tensor, info: dict[str, Any]) -> torch.Tensor:
         return info["progress"].to(torch.float32)
 
     def compute_normalized_dense_reward(self, obs: Any, action: torch.Tensor, info: dict[str, Any]) -> torch.Tensor:
         return self.compute_dense_reward(obs, action, info) / self.success_amount
-
-
-def seeded_rng(seed: int, stream: int) -> np.random.Generator:
-    """The generator of one use (``stream``) of an episode seed."""
-    return np.random.default_rng([seed, stream])
-
-
-def episode_instance(seed: int, split: str) -> int:
-    """Index of the procedural instance that episode ``seed`` draws from ``split``."""
-    return int(seeded_rng(seed, 0).integers(SPLIT_SIZE[split]))
-
-
-def table_pose(x: float, y: float, yaw: float, half_height: float) -> FloatArray:
-    """(4, 4) pose of a box centre whose box (``half_height`` tall) stands on the table."""
-    return make_pose(rot_z(yaw), [x, y, half_height])

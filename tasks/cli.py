@@ -1,4 +1,4 @@
-"""The tasks' ``apeloop`` subcommands, ``demo`` and ``bench-tasks``.
+"""The tasks' ``apeloop`` subcommands: ``demo``, ``bench-tasks`` and ``asset import|check``.
 
 :func:`register` is the ``tasks`` entry of the ``apeloop.commands`` entry-point group. Importing
 this module is cheap: ManiSkill and torch load only when a command runs.
@@ -10,6 +10,8 @@ import argparse
 import json
 from pathlib import Path
 from typing import Any
+
+from tasks import asset_cli
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
@@ -36,7 +38,8 @@ def _cmd_bench_tasks(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: Any) -> None:
-    """Add ``demo`` and ``bench-tasks`` to an ``argparse`` subparsers action.
+    """Add ``demo``, ``bench-tasks`` and ``asset`` (:mod:`tasks.asset_cli`) to an ``argparse``
+    subparsers action.
 
     Each subcommand sets ``func``: it takes the parsed :class:`argparse.Namespace` and returns
     the exit status.
@@ -54,3 +57,4 @@ def register(subparsers: Any) -> None:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--json", default=None, help="also write the results to this JSON file")
     p.set_defaults(func=_cmd_bench_tasks)
+    asset_cli.register(subparsers)

@@ -4,7 +4,7 @@
     import gymnasium as gym
     import tasks.envs  # noqa: F401
 
-    env = gym.make("OpenDrawer-v1", obs_mode="rgbd")
+    env = gym.make("OpenDrawer-v2", obs_mode="rgbd")
 """
 
 from __future__ import annotations

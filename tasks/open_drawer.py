@@ -1,4 +1,4 @@
-"""OpenDrawer-v1."""
+"""OpenDrawer-v2."""
 
 from __future__ import annotations
 
@@ -10,7 +10,9 @@ from mani_skill.utils.registration import register_env
 
 from harness.contract import DRAWER
 from harness.contract.geometry import FloatArray
-from tasks.base import ArticulatedTaskEnv, table_pose
+from tasks.base import ArticulatedTaskEnv
+from tasks.placement import table_pose
+from tasks.viewpoints import CameraRig
 
 
 @register_env(DRAWER.task_id, max_episode_steps=200)
@@ -22,12 +24,14 @@ class OpenDrawerEnv(ArticulatedTaskEnv):
     - the cabinet instance, from the chosen split (procedural: size, proportions, wall
       thickness, drawer heights, handle shape/length/thickness/standoff, travel, friction,
       damping), unless a fixed ``instance`` or user ``asset`` is given;
-    - cabinet position: front face centre at x in [-0.08, 0.0] m, y in [-0.1, 0.1] m; yaw
-      facing the robot, jittered by up to 20 degrees;
+    - cabinet position: front face centre at x in [-0.10, 0.02] m, y in [-0.15, 0.15] m; yaw
+      facing the robot, turned by up to 35 degrees either way;
     - each drawer closed (probability 1/2) or open by up to 4 cm;
     - the target drawer, uniformly among the three;
-    - the camera looks at the cabinet from front-left-above (0.8, 0.45, 0.5 m in the body
-      frame), eye jitter of 5 cm per axis, look-at jitter of 3 cm; robot joints jitter 0.02 rad.
+    - the camera is fixed to the robot's table (``viewpoint="rig"``, :mod:`tasks.viewpoints`):
+      front-left-above the cabinets at (-0.64, -0.45, 0.8) m in the world (robot) frame,
+      looking at (0.16, 0.0, 0.3) m, eye and look-at jitter of 3 cm per axis; robot joints
+      jitter 0.02 rad.
 
     **Success conditions:** the target drawer is pulled out by at least ``success_distance``
     (default 0.15 m) beyond its initial state, while no other drawer moved more than
@@ -44,12 +48,18 @@ class OpenDrawerEnv(ArticulatedTaskEnv):
     ``none`` and asks the task for the estimator's view (``observe()``), the robot state
     (``robot_state()``) and the goal (``goal``). ``info`` carries the ground-truth articulation
     (4 parts, 3 joints; world frame), the target part index, ``other_motion`` (largest
-    displacement of another drawer, m) and ``progress`` (target displacement, m).
+    displacement of another drawer, m), ``progress`` (target displacement, m) and ``unstable``
+    (a joint state not finite or past its limits: a physics blow-up, which ends the episode
+    as failed, ``fail``, and never counts as success).
 
-    **Version history:** v1, first release.
+    **Version history:** v2, the camera is fixed to the robot's table and the cabinet turns by up
+    to 35 degrees (v1: the camera rode with the cabinet, which turned by up to 20 degrees, so the
+    cabinet's rotation in the camera frame hardly varied).
     """
 
     category = DRAWER
+    CAMERA_RIG = CameraRig(eye=(-0.6, -0.3, 0.95), target=(0.16, 0.0, 0.3))
+    MAX_YAW_DEG = 35.0
 
     def __init__(
         self, *args: Any, success_distance: float = DRAWER.success_amount, other_tolerance: float = 0.02, **kwargs: Any
@@ -59,8 +69,8 @@ class OpenDrawerEnv(ArticulatedTaskEnv):
         super().__init__(*args, **kwargs)
 
     def _sample_object_pose(self, rng: np.random.Generator) -> FloatArray:
-        yaw = np.pi + rng.uniform(-np.deg2rad(20), np.deg2rad(20))
-        front = np.array([rng.uniform(-0.08, 0.0), rng.uniform(-0.1, 0.1)])
+        yaw = np.pi + rng.uniform(-np.deg2rad(self.MAX_YAW_DEG), np.deg2rad(self.MAX_YAW_DEG))
+        front = np.array([rng.uniform(-0.10, 0.02), rng.uniform(-0.15, 0.15)])
         half_depth = float(self.asset.extents[self.asset.part_names[0]][0])
         centre = front - half_depth * np.array([np.cos(yaw), np.sin(yaw)])
         return table_pose(centre[0], centre[1], yaw, float(self.asset.extents[self.asset.part_names[0]][2]))
@@ -76,10 +86,12 @@ class OpenDrawerEnv(ArticulatedTaskEnv):
         target = self._joint_index[self.target_part]
         others = np.delete(np.abs(delta), target)
         other_motion = float(others.max()) if others.size else 0.0
-        success = delta[target] >= self.success_amount and other_motion <= self.other_tolerance
+        info = self._info_arrays()
+        unstable = bool(info["unstable"][0])  # a blow-up is never a success
+        success = delta[target] >= self.success_amount and other_motion <= self.other_tolerance and not unstable
         return {
             "success": torch.tensor([bool(success)]),
-            "fail": torch.tensor([False]),
+            "fail": torch.tensor([unstable]),
             "other_motion": torch.tensor([other_motion]),
-            **self._info_arrays(),
+            **info,
         }

@@ -110,9 +110,16 @@ class CameraTaskEnv(BaseEnv):
         return [CameraConfig(CAMERA, pose=pose, width=w, height=h, fov=np.deg2rad(55), near=0.05, far=3.0)]
 
     def camera_params(self) -> tuple[FloatArray, FloatArray]:
-        """(intrinsics (3, 3), extrinsics (4, 4) world-to-camera, OpenCV)."""
+        """(intrinsics (3, 3), extrinsics (4, 4) world-to-camera), OpenCV conventions.
+
+        OpenCV puts pixel (u, v)'s centre at the integer coordinates (u, v); SAPIEN's matrix
+        puts it at (u + 0.5, v + 0.5) (its principal point is W / 2, H / 2), so the principal
+        point moves by half a pixel here. Without that, a cloud back-projected with the OpenCV
+        model is shifted by 0.5 z / f (2.3 mm at 1 m for this camera).
+        """
         cam = self._sensors[CAMERA].camera
         k = cam.get_intrinsic_matrix()[0].cpu().numpy().astype(np.float64)
+        k[:2, 2] -= 0.5
         e = cam.get_extrinsic_matrix()[0].cpu().numpy().astype(np.float64)
         return k, np.vstack([e[:3], [0.0, 0.0, 0.0, 1.0]])
 

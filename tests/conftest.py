@@ -3,6 +3,8 @@ task environments) or ``slow`` (training, many episodes); a test without a tier 
 
 from __future__ import annotations
 
+import os
+import tempfile
 from collections.abc import Iterator
 from typing import Any
 
@@ -11,6 +13,12 @@ import pytest
 from harness.contract import CATEGORIES, TASKS
 
 TIERS = ("unit", "sim", "slow")
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    # derived URDFs of user assets go to a cache; keep the suite's out of the user's home
+    if "APELOOP_CACHE" not in os.environ:
+        os.environ["APELOOP_CACHE"] = tempfile.mkdtemp(prefix="apeloop-test-cache-")
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

@@ -8,7 +8,7 @@ them and the kinematic coupling of the children to the parent.
   kinematic heads' targets and loss.
 """
 
-from dicart.model.diffusion import Denoiser, DiscreteDiffusion
+from dicart.model.diffusion import REVERSE_PROCESSES, Denoiser, DiscreteDiffusion
 from dicart.model.kinematics import couple, direction_loss, head_targets, kin_loss, signed_angle
 from dicart.model.network import (
     MOMENT_SCALE,
@@ -25,6 +25,7 @@ __all__ = [
     "EULER",
     "MOMENT_SCALE",
     "PERIODIC",
+    "REVERSE_PROCESSES",
     "TOKENS_PER_PART",
     "DICArtNet",
     "Denoiser",

@@ -9,20 +9,32 @@ from 1 (t = 0) to 0 (t = T) and q_noise the [MASK] state, optionally mixed with 
 (``uniform_mix``).
 
 Loss: cross-entropy of the predicted x_0 distribution against smooth labels, on the tokens
-that are still noisy (x_t != x_0), weighted by 1 - t/T as in Reparameterized Discrete
-Diffusion (Zheng et al. 2023).
+that are still noisy (x_t != x_0), or with ``score_clean`` on every token (so the network
+learns to judge a decoded token, which routing needs), weighted by 1 - t/T as in
+Reparameterized Discrete Diffusion (Zheng et al. 2023).
 
-Reverse (``flow``): b_t = 1{x_t = x0_hat}. If b_t = 1 the token stays with probability lambda1
-or is reset to noise; if b_t = 0 it jumps to x0_hat with probability lambda2 or stays noisy,
-drawn from beta_t x_t + (1 - beta_t) q_noise, where beta_t = alpha_t / alpha_{t-1},
-lambda2 = (alpha_{t-1} - alpha_t) / (1 - alpha_t) and
-lambda1 = 1 - (1 - beta_t)(1 - alpha_{t-1}) q_noise(x_t) / (alpha_t + (1 - alpha_t) q_noise(x_t)).
-The binary choices are drawn with (hard) Gumbel-softmax. For a known x0 the two branches are
-exactly the posterior q(x_{t-1} | x_t, x0) (``tests/dicart/model/test_diffusion.py`` checks
-this against Bayes' rule on the transition matrices). ``vanilla`` is the D3PM reverse step
-(Austin et al. 2021, eq. 4), for the paper's ablation:
-p(x_{t-1} = v | x_t) proportional to sum_x0 q(x_t | x_{t-1} = v) q(x_{t-1} = v | x0) p(x0 | x_t),
-which for a one-hot p(x0 | x_t) is the posterior again.
+Reverse processes (``REVERSE_PROCESSES``; how we read the paper, in the package README):
+
+- ``flow`` (default), the flow decider with confidence routing: at every step the network
+  predicts x0 at *every* position, decoded ones included, and the decider sets each token's
+  direction: the n_s = round(L alpha_s) positions whose prediction is most confident take
+  x0_hat (a decoded token is kept if x0_hat agrees and revised if not), every other position
+  returns to noise (a fresh q_noise draw) and is decoded again later. Confidence is
+  log p(x0_hat | x_t) plus ``tau (1 - alpha_s)`` Gumbel noise (``tau = 0``: deterministic).
+  Revision needs a network trained to judge decoded tokens: noise mixed with uniform bins
+  (``uniform_mix > 0``) and the loss on every position (``score_clean``).
+- ``commit``: the paper's equations as written. b_t = 1{x_t = x0_hat}. If b_t = 1 the token
+  stays with probability lambda1 or is reset to noise; if b_t = 0 it jumps to x0_hat with
+  probability lambda2 or stays noisy, drawn from beta_t x_t + (1 - beta_t) q_noise, where
+  beta_t = alpha_t / alpha_{t-1}, lambda2 = (alpha_{t-1} - alpha_t) / (1 - alpha_t) and
+  lambda1 = 1 - (1 - beta_t)(1 - alpha_{t-1}) q_noise(x_t) / (alpha_t + (1 - alpha_t) q_noise(x_t)).
+  For a known x0 the two branches are exactly the posterior q(x_{t-1} | x_t, x0)
+  (``tests/dicart/model/test_diffusion.py`` checks this against Bayes' rule on the transition
+  matrices). Under pure [MASK] noise lambda1 = 1 on every decoded token, so nothing is ever
+  reset: a token is committed, once, to the argmax of the prediction that unmasked it.
+- ``vanilla``: the D3PM reverse step (Austin et al. 2021, eq. 4), for the paper's ablation:
+  p(x_{t-1} = v | x_t) proportional to sum_x0 q(x_t | x_{t-1} = v) q(x_{t-1} = v | x0) p(x0 | x_t),
+  which for a one-hot p(x0 | x_t) is the posterior again.
 
 Both reverse processes may skip steps (``n_steps < T``): a step from t to s < t uses
 alpha_t and alpha_s in place of alpha_{t-1}, the forward process from s to t being of the
@@ -42,10 +54,13 @@ from dicart.errors import ConfigError
 Denoiser = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 """(x_t (B, L) int64, t (B,) int64) -> x0 logits (B, L, K)."""
 
+REVERSE_PROCESSES = ("flow", "commit", "vanilla")
+"""The reverse processes :meth:`DiscreteDiffusion.sample` runs (see the module docstring)."""
+
 
 @dataclasses.dataclass(frozen=True)
 class DiscreteDiffusion:
-    """The schedule, the forward process, the loss and the two reverse processes.
+    """The schedule, the forward process, the loss and the reverse processes.
 
     Attributes:
         bins: K.
@@ -90,9 +105,15 @@ class DiscreteDiffusion:
         return torch.where(keep, x0, self.sample_noise(tuple(x0.shape), generator))
 
     def loss(
-        self, logits: torch.Tensor, x0: torch.Tensor, xt: torch.Tensor, t: torch.Tensor, soft_labels: torch.Tensor
+        self,
+        logits: torch.Tensor,
+        x0: torch.Tensor,
+        xt: torch.Tensor,
+        t: torch.Tensor,
+        soft_labels: torch.Tensor,
+        score_clean: bool = False,
     ) -> torch.Tensor:
-        """Reweighted cross-entropy on the noisy tokens.
+        """Reweighted cross-entropy on the noisy tokens (or on all of them).
 
         Args:
             logits: (B, L, K) predicted x0 logits.
@@ -100,8 +121,9 @@ class DiscreteDiffusion:
             xt: (B, L) noisy tokens.
             t: (B,) steps.
             soft_labels: (B, L, K) smooth targets.
+            score_clean: Score the prediction at every position, the clean ones too.
         """
-        noisy = (xt != x0).float()  # (B, L)
+        noisy = torch.ones_like(xt, dtype=torch.float32) if score_clean else (xt != x0).float()  # (B, L)
         ce = -(soft_labels * F.log_softmax(logits, dim=-1)).sum(-1)  # (B, L)
         weight = (1.0 - t.float() / self.steps)[:, None] + 1.0 / self.steps  # RDM 1 - t/T, kept > 0 at t = T
         return (ce * noisy * weight).sum() / noisy.sum().clamp(min=1.0)
@@ -127,13 +149,13 @@ class DiscreteDiffusion:
             denoiser: The network.
             batch: B.
             length: L.
-            reverse: ``flow`` (the reformulated process) or ``vanilla`` (D3PM posterior).
+            reverse: One of :data:`REVERSE_PROCESSES`.
             n_steps: Reverse steps (<= T, evenly spaced; default T).
             generator: Random source.
-            tau: Gumbel-softmax temperature of the binary decisions.
+            tau: ``flow``: scale of the Gumbel noise on the routing confidences (0: none).
         """
-        if reverse not in ("flow", "vanilla"):
-            raise ConfigError(f"reverse must be 'flow' or 'vanilla', got {reverse!r}")
+        if reverse not in REVERSE_PROCESSES:
+            raise ConfigError(f"reverse must be one of {REVERSE_PROCESSES}, got {reverse!r}")
         n = n_steps or self.steps
         ts = torch.linspace(self.steps, 0, n + 1).round().long()
         x = self.sample_noise((batch, length), generator)
@@ -143,7 +165,7 @@ class DiscreteDiffusion:
             tt = torch.full((batch,), t, dtype=torch.int64)
             probs = F.softmax(denoiser(x, tt), dim=-1)
             x0_hat = probs.argmax(-1)
-            if self.uniform_mix == 0.0:
+            if self.uniform_mix == 0.0 and reverse != "flow":
                 # The loss never scores predictions at clean positions; with absorbing noise every
                 # non-[MASK] token is clean, so it is its own x0 (and keeps its distribution).
                 unmasked = x != self.mask_id
@@ -153,24 +175,60 @@ class DiscreteDiffusion:
             if s == 0:
                 x_next = x0_hat
             elif reverse == "flow":
-                x_next = self.flow_step(x, x0_hat, a_t, a_s, generator, tau)
+                x_next = self.route_step(x0_hat, probs, a_s, generator, tau)
+            elif reverse == "commit":
+                x_next = self.commit_step(x, x0_hat, a_t, a_s, generator)
             else:
                 x_next = self.vanilla_step(x, probs, a_t, a_s, generator)
-            changed = (x_next != x) & (x_next != self.mask_id)
+            # flow re-decides every token from this step's prediction; the others keep the
+            # distribution of the step at which the token took its value
+            changed = (x_next == x0_hat) if reverse == "flow" else (x_next != x) & (x_next != self.mask_id)
             final = torch.where(changed[..., None], probs, final)
             x = x_next
             if s == 0:
                 break
         return x, final
 
-    def _bernoulli(self, p: torch.Tensor, generator: torch.Generator | None, tau: float) -> torch.Tensor:
-        """Hard Gumbel-softmax draw of a binary choice with probability ``p`` (any shape)."""
-        logits = torch.stack([torch.log(p.clamp(1e-12, 1.0)), torch.log((1 - p).clamp(1e-12, 1.0))], dim=-1)
-        u = torch.rand(logits.shape, generator=generator).clamp(1e-12, 1 - 1e-12)
-        gumbel = -torch.log(-torch.log(u))
-        return ((logits + gumbel) / tau).argmax(-1) == 0
+    @staticmethod
+    def _gumbel(shape: tuple[int, ...], generator: torch.Generator | None) -> torch.Tensor:
+        u = torch.rand(shape, generator=generator).clamp(1e-12, 1 - 1e-12)
+        return -torch.log(-torch.log(u))
 
-    def flow_coefficients(self, x: torch.Tensor, a_t: float, a_s: float) -> tuple[torch.Tensor, float, float]:
+    def _bernoulli(self, p: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
+        """A binary choice with probability ``p`` (any shape), drawn by the Gumbel-max trick."""
+        logits = torch.stack([torch.log(p.clamp(1e-12, 1.0)), torch.log((1 - p).clamp(1e-12, 1.0))], dim=-1)
+        return (logits + self._gumbel(tuple(logits.shape), generator)).argmax(-1) == 0
+
+    def route_step(
+        self,
+        x0_hat: torch.Tensor,
+        probs: torch.Tensor,
+        a_s: float,
+        generator: torch.Generator | None = None,
+        tau: float = 0.0,
+    ) -> torch.Tensor:
+        """One step of the flow decider with confidence routing (the module docstring).
+
+        Args:
+            x0_hat: (B, L) the prediction's argmax at every position.
+            probs: (B, L, K) the predicted p(x0 | x_t).
+            a_s: alpha at the next step s: round(L a_s) tokens per row take x0_hat.
+            generator: Random source (the noise draws and, with ``tau > 0``, the Gumbel noise).
+            tau: Scale of the Gumbel noise on the confidences, times (1 - a_s).
+
+        Returns:
+            x_s (B, L): x0_hat at the most confident positions, a q_noise draw elsewhere.
+        """
+        score = torch.log(probs.gather(-1, x0_hat[..., None])[..., 0].clamp(min=1e-12))  # (B, L)
+        if tau > 0:
+            score = score + tau * (1.0 - a_s) * self._gumbel(tuple(score.shape), generator)
+        n_keep = round(x0_hat.shape[-1] * a_s)
+        keep = torch.zeros_like(x0_hat, dtype=torch.bool)
+        if n_keep > 0:
+            keep.scatter_(-1, score.topk(n_keep, dim=-1).indices, True)
+        return torch.where(keep, x0_hat, self.sample_noise(tuple(x0_hat.shape), generator))
+
+    def commit_coefficients(self, x: torch.Tensor, a_t: float, a_s: float) -> tuple[torch.Tensor, float, float]:
         """The flow decider's probabilities for the reverse step from t to s < t.
 
         Args:
@@ -188,21 +246,20 @@ class DiscreteDiffusion:
         lam1 = 1.0 - (1.0 - beta) * (1.0 - a_s) * qn / (a_t + (1.0 - a_t) * qn)
         return lam1, lam2, beta
 
-    def flow_step(
+    def commit_step(
         self,
         x: torch.Tensor,
         x0_hat: torch.Tensor,
         a_t: float,
         a_s: float,
         generator: torch.Generator | None = None,
-        tau: float = 1.0,
     ) -> torch.Tensor:
-        """One reverse step of the flow decider: x_s (B, L) from x_t (B, L) and x0_hat (B, L)."""
-        lam1, lam2, beta = self.flow_coefficients(x, a_t, a_s)
+        """One ``commit`` step (the paper's equations): x_s (B, L) from x_t (B, L) and x0_hat (B, L)."""
+        lam1, lam2, beta = self.commit_coefficients(x, a_t, a_s)
         b = x == x0_hat
-        stay = self._bernoulli(lam1, generator, tau)
-        jump = self._bernoulli(torch.full_like(lam1, lam2), generator, tau)
-        keep_noisy = self._bernoulli(torch.full_like(lam1, beta), generator, tau)
+        stay = self._bernoulli(lam1, generator)
+        jump = self._bernoulli(torch.full_like(lam1, lam2), generator)
+        keep_noisy = self._bernoulli(torch.full_like(lam1, beta), generator)
         fresh = self.sample_noise(tuple(x.shape), generator)
         noisy_next = torch.where(keep_noisy, x, fresh)
         return torch.where(b, torch.where(stay, x, fresh), torch.where(jump, x0_hat, noisy_next))

@@ -1,9 +1,9 @@
 """Pose tokens: every part's pose as 3 Euler-angle and 3 translation tokens of K bins each.
 
-Rotations use the extrinsic ``zyx`` Euler convention (scipy's lowercase): on the tasks' pose
-distribution its middle angle stays at least 57 degrees away from gimbal lock for drawers and
-laptop lids alike (measured on rendered validation data; ``tests/dicart/test_tokenizer.py``
-checks the margin on the task's poses). The first and last angles are periodic over
+Rotations use the extrinsic ``zyx`` Euler convention (scipy's lowercase), in the model's frame
+(:mod:`dicart.frames`): there its middle angle stays at least 58 degrees away from gimbal lock
+for drawers and laptop lids alike (measured on rendered validation data;
+``tests/dicart/model/test_tokenizer_on_tasks.py`` checks the margin on the tasks' poses). The first and last angles are periodic over
 [-pi, pi) (bin 0 neighbours bin K-1); the middle angle spans only [-pi/2, pi/2] and is binned
 over that range. Translations are the part's box centre relative to the point-cloud
 centroid, binned uniformly over [-range, range] per axis.

@@ -6,8 +6,8 @@
 # exit 2 bad input or environment).
 #
 # Record the baselines once, from a run you trust, and commit them:
-#   apeloop eval --task OpenDrawer-v1 --estimator mine --preset ci --out runs/ci-OpenDrawer-v1
-#   apeloop check runs/ci-OpenDrawer-v1 --baseline baselines/ci-OpenDrawer-v1.json --write-baseline
+#   apeloop eval --task OpenDrawer-v2 --estimator mine --preset ci --out runs/ci-OpenDrawer-v2
+#   apeloop check runs/ci-OpenDrawer-v2 --baseline baselines/ci-OpenDrawer-v2.json --write-baseline
 name: apeloop gate
 on: [push, pull_request]
 
@@ -33,7 +33,7 @@ jobs:
         run: apeloop/.venv/bin/pip install -e .
       - name: Closed-loop CI preset and gate, each task
         run: |
-          for task in OpenDrawer-v1 OpenLaptop-v1; do
+          for task in OpenDrawer-v2 OpenLaptop-v2; do
             apeloop/.venv/bin/apeloop eval --task "$task" --estimator "$ESTIMATOR" --preset ci \
               --workers 2 --quiet --out "runs/ci-$task"
             apeloop/.venv/bin/apeloop check "runs/ci-$task" --baseline "$BASELINES/ci-$task.json"

@@ -22,7 +22,7 @@ class CategorySpec:
 
     Attributes:
         name: Category name, as estimates and observations carry it (``drawer``).
-        task_id: The registered task that evaluates this category (``OpenDrawer-v1``).
+        task_id: The registered task that evaluates this category (``OpenDrawer-v2``).
         parts: Part names, the root first.
         joint_type: Type of every child's joint.
         joint_limits: (lower, upper) state range an estimator may report (m or rad).
@@ -62,7 +62,7 @@ class CategorySpec:
 
 DRAWER = CategorySpec(
     name="drawer",
-    task_id="OpenDrawer-v1",
+    task_id="OpenDrawer-v2",
     parts=("body", "drawer_0", "drawer_1", "drawer_2"),
     joint_type="prismatic",
     joint_limits=(0.0, 0.4),
@@ -73,7 +73,7 @@ DRAWER = CategorySpec(
 
 LAPTOP = CategorySpec(
     name="laptop",
-    task_id="OpenLaptop-v1",
+    task_id="OpenLaptop-v2",
     parts=("base", "lid"),
     joint_type="revolute",
     joint_limits=(0.0, float(np.deg2rad(150.0))),

@@ -115,3 +115,11 @@ def is_rotation(r: ArrayLike, tol: float = 1e-4) -> bool:
     if m.shape != (3, 3) or not np.all(np.isfinite(m)):
         return False
     return bool(np.allclose(m @ m.T, np.eye(3), atol=tol) and abs(np.linalg.det(m) - 1.0) < tol)
+
+
+def chordal_mean(rotations: np.ndarray) -> FloatArray:
+    """Chordal L2 mean (3, 3) of rotations (N, 3, 3): the projection of their sum onto SO(3),
+    the rotation nearest (Frobenius norm) to all of them together."""
+    u, _, vt = np.linalg.svd(np.asarray(rotations, dtype=np.float64).sum(axis=0))
+    d = np.sign(np.linalg.det(u @ vt))
+    return np.asarray(u @ np.diag([1.0, 1.0, d]) @ vt)

@@ -33,7 +33,7 @@ class EvalConfig:
     """A closed-loop evaluation.
 
     Attributes:
-        task: Registered task id (``OpenDrawer-v1``, ``OpenLaptop-v1``, or a plugin's).
+        task: Registered task id (``OpenDrawer-v2``, ``OpenLaptop-v2``, or a plugin's).
         estimator: Estimator spec string, ``NAME[:key=value,...]``.
         episodes: Number of episodes (1 to :data:`MAX_EPISODES`).
         seed: Run seed; episode ``i`` uses :func:`episode_seeds`.
@@ -49,8 +49,10 @@ class EvalConfig:
             killed past it and the episode recorded as ``estimator_timeout``).
         estimator_python: The Python interpreter that runs the estimator's process (your own
             environment, with apeloop installed in it); None: this one.
+        viewpoint: The task's camera: ``rig`` (fixed to the robot's table, the closed-loop
+            default) or ``wide`` (viewpoints drawn around the object, for estimator benchmarks).
 
-    The last three change how faults are handled, never an episode's record: a run resumes
+    ``episode_timeout``, ``estimator_timeout`` and ``estimator_python`` change how faults are handled, never an episode's record: a run resumes
     under other values (:data:`RESUMABLE_FIELDS`).
     """
 
@@ -66,12 +68,15 @@ class EvalConfig:
     episode_timeout: float = 120.0
     estimator_timeout: float = 60.0
     estimator_python: str | None = None
+    viewpoint: str = "rig"
 
     def __post_init__(self) -> None:
         _check_name("task", self.task, TASKS.names())
         _check_name("policy", self.policy.partition(":")[0], POLICIES.names())
         if not 1 <= self.episodes <= MAX_EPISODES:
             raise RunError(f"episodes must lie in [1, {MAX_EPISODES}], got {self.episodes}")
+        if self.viewpoint not in VIEWPOINTS:
+            raise RunError(f"unknown viewpoint {self.viewpoint!r}; choose one of {list(VIEWPOINTS)}")
         if self.n_points < 1:
             raise RunError(f"n_points must be >= 1, got {self.n_points}")
         for name in ("episode_timeout", "estimator_timeout"):
@@ -92,6 +97,9 @@ class EvalConfig:
             raise RunError(f"configuration has unknown keys {unknown}; known: {sorted(fields)}")
         return cls(**d)
 
+
+VIEWPOINTS = ("rig", "wide")
+"""Camera presets of apeloop's tasks (``viewpoint`` of :class:`tasks.base.ArticulatedTaskEnv`)."""
 
 RESUMABLE_FIELDS = ("episodes", "episode_timeout", "estimator_timeout", "estimator_python")
 """Configuration a run may change when it resumes: more episodes, other fault limits."""

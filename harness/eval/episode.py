@@ -109,7 +109,7 @@ def _act(env: Any, task: Any, policy: Policy, timing: dict[str, float]) -> dict[
     t0 = time.perf_counter()
     tcp_trace: list[list[float]] = []
     progress_trace: list[float] = []
-    success = False
+    success = unstable = False
     robot = task.robot_state()
     while (action := policy.act(robot)) is not None:
         _, _, terminated, truncated, info = env.step(action)
@@ -117,13 +117,15 @@ def _act(env: Any, task: Any, policy: Policy, timing: dict[str, float]) -> dict[
         tcp_trace.append(robot.tcp.tolist())
         progress_trace.append(float(info["progress"][0]))
         success = bool(info["success"][0])
-        if success or bool(truncated) or bool(terminated):
+        unstable = "unstable" in info and bool(info["unstable"][0])
+        if success or unstable or bool(truncated) or bool(terminated):
             policy.stop(robot)
             break
     timing["sim_s"] = time.perf_counter() - t0
     outcome = policy.outcome(success, progress_trace)
     return {
-        "failure": outcome.failure,
+        # a physics blow-up is the simulator's failure, whatever the policy did
+        "failure": "sim_unstable" if unstable else outcome.failure,
         "trace": {"tcp": tcp_trace, "progress": progress_trace},
         "steps": len(tcp_trace),
         "diagnostics": dict(outcome.diagnostics),

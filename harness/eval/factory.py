@@ -137,4 +137,6 @@ def make_task_env(config: EvalConfig) -> Any:
     kwargs: dict[str, Any] = {"split": config.split, "depth_noise": config.depth_noise}
     if config.asset is not None:
         kwargs["asset"] = config.asset
+    if config.viewpoint != "rig":  # only then: a plugin task need not know the option
+        kwargs["viewpoint"] = config.viewpoint
     return gym.make(config.task, obs_mode="none", control_mode=control_mode, **kwargs)

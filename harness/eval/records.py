@@ -1,9 +1,8 @@
 """Episode records and run summaries: typed, versioned, and read back by one reader.
 
 ``episodes.jsonl`` holds one :class:`EpisodeRecord` per line, appended as episodes finish.
-:func:`scan_records` is the only reader: it keeps the valid prefix of the file, drops a torn
-last line (a run killed while writing leaves at most one) and duplicate seeds (keeping the
-first), and says what it dropped. ``summary.json`` holds a :class:`RunSummary` whose
+:func:`scan_records`, the only reader, keeps the file's valid prefix, drops a torn last line (a
+killed run leaves at most one) and duplicate seeds (keeping the first), and says so. ``summary.json`` holds a :class:`RunSummary` whose
 provenance carries :data:`SCHEMA_VERSION`; a newer schema than this code knows is refused.
 """
 
@@ -66,8 +65,10 @@ HARNESS_FAILURES: tuple[str, ...] = (
     "estimator_timeout",
     "worker_crashed",
     "worker_timeout",
+    "sim_unstable",
 )
-"""Failure classes the harness assigns itself; the policy's own classes come beside them."""
+"""Failure classes the harness assigns itself (``sim_unstable``: the task's ``info["unstable"]``,
+a physics blow-up); the policy's own classes come beside them."""
 
 _ALWAYS = ("seed", "success", "failure", "error", "timing")
 _OPTIONAL = (

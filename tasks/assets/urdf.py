@@ -2,106 +2,93 @@
 
 A directory holds ``mobility.urdf``, ``semantics.txt`` (one line per link: ``link_name
 joint_type label``) and the meshes the URDF names, plus a mapping file (``apeloop.json`` in the
-directory unless another path is given)::
+directory unless another path is given). ``apeloop asset import DIR`` writes the mapping of a
+PartNet-Mobility object (:mod:`tasks.assets.partnet`); by hand it reads::
 
     {
       "category": "drawer",
       "parts": {"body": "link_0", "drawer_0": "link_1"},        # the root part first
+      "orientation": {"up": [0, 0, 1], "front": [-1, 0, 0]},    # optional: canonical z and x
+                                                                # in the URDF root link's frame
       "canonical_rotation": {"link_0": [[1,0,0],[0,1,0],[0,0,1]]}, # optional, per link:
                                                                 # columns = canonical x, y, z
                                                                 # expressed in the link frame
+      "reverse_joints": ["joint_1"],        # optional: joints closed at their upper limit
+      "keep_closed": ["link_2"],            # optional: movable links (doors) held closed
+      "scale": [0.4, 0.7],                  # optional: a factor, or a range drawn per episode
+      "joint_dynamics": {"drawer_0": {"friction": 0.02, "damping": 3.0}},   # optional
       "handles": {"drawer_0": {"center": [0.2, 0, 0], "axis": [0, 1, 0], "normal": [1, 0, 0],
-                               "length": 0.1, "thickness": 0.02, "clearance": 0.04}}
+                               "length": 0.1, "thickness": 0.02, "clearance": 0.04}},
+      "about": {...}                        # optional, free-form provenance; not read
     }
 
-Every part's amodal box is the axis-aligned bounds, in canonical axes, of its link's collision
-geometry (boxes, cylinders, spheres and mesh vertices); handle coordinates are in that part
-frame. Each child part must hang from the root part's link on a revolute or prismatic joint;
-the joint's lower limit is the closed state.
+Part frames: with ``orientation``, every part's canonical axes are the object's (z = ``up``,
+x = ``front`` made perpendicular to it, y = z cross x) at the closed state, whatever its link's
+own frame; ``canonical_rotation`` overrides a link's axes; with neither, a part's axes are its
+link's. Every part's amodal box is the axis-aligned bounds, in canonical axes, of its link's
+collision geometry (boxes, cylinders, spheres and mesh vertices); handle coordinates are in
+that part frame, in the URDF's units (before ``scale``).
+
+The tasks load a derived copy of the URDF, written into a cache directory
+(``$APELOOP_CACHE``, else ``$XDG_CACHE_HOME/apeloop`` or ``~/.cache/apeloop``; never the asset
+directory): ``reverse_joints`` negated, ``keep_closed`` links and links on fixed joints welded
+to their parent at the closed state (their pixels and boxes count as the parent part's), and
+the links above the root part (PartNet-Mobility's empty ``base``) removed, so the task places
+the root part's link itself. Each child part must then hang from the root part's link on a
+revolute or prismatic joint; the joint's lower limit is the closed state. ``scale`` multiplies
+every length at build time (meshes, origins, prismatic limits); a ``[lo, hi]`` range is drawn
+per episode from the episode seed. ``joint_dynamics`` sets a child's joint friction (PhysX
+coefficient) and damping (N m s/rad or N s/m) when the articulation is built. Visual meshes
+whose materials name missing textures get fixed copies in the cache (:mod:`tasks.assets.textures`).
+Whether an asset fits its task (parts, joint ranges) is :func:`tasks.assets.fit.check_fit`'s.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import os
+import shutil
+import uuid
 import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from harness.contract.geometry import make_pose, rpy_matrix
+from harness.contract.geometry import invert_pose, make_pose
+from tasks.assets import mapping as m
+from tasks.assets.mapping import JointDynamics
 from tasks.assets.spec import FloatArray, Handle
-from tasks.errors import TaskError
+from tasks.assets.textures import strip_missing_textures
+from tasks.assets.urdf_tree import UrdfError, UrdfTree, _geometry_points, _origin
+
+__all__ = ["MAPPING_FILE", "JointDynamics", "UrdfAsset", "UrdfError", "_origin", "load_urdf_asset"]
 
 MAPPING_FILE = "apeloop.json"
-
-
-class UrdfError(TaskError):
-    """A user asset cannot be loaded; the message names the file and the problem."""
-
-
-def _floats(text: str | None, n: int, where: str) -> FloatArray:
-    try:
-        values = np.array([float(x) for x in (text or "").split()], dtype=np.float64)
-    except ValueError as exc:
-        raise UrdfError(f"{where}: not numbers: {text!r}") from exc
-    if values.shape != (n,):
-        raise UrdfError(f"{where}: expected {n} numbers, got {text!r}")
-    return values
-
-
-def _origin(elem: ET.Element, where: str) -> FloatArray:
-    o = elem.find("origin")
-    if o is None:
-        return np.eye(4)
-    xyz = _floats(o.get("xyz", "0 0 0"), 3, f"{where} origin xyz")
-    roll, pitch, yaw = _floats(o.get("rpy", "0 0 0"), 3, f"{where} origin rpy")
-    return make_pose(rpy_matrix(roll, pitch, yaw), xyz)
-
-
-def _mesh_vertices(path: Path, scale: FloatArray, where: str) -> FloatArray:
-    import trimesh
-
-    if not path.is_file():
-        raise UrdfError(f"{where}: mesh file {path} does not exist")
-    try:
-        mesh = trimesh.load(path, force="mesh")
-    except Exception as exc:
-        raise UrdfError(f"{where}: cannot read mesh {path}: {exc}") from exc
-    vertices = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), dtype=np.float64)
-    if len(vertices) == 0:
-        raise UrdfError(f"{where}: mesh {path} has no vertices")
-    return vertices * scale
-
-
-def _geometry_points(geom: ET.Element, base_dir: Path, where: str) -> FloatArray:
-    """Points whose bounds equal the geometry's bounds, in the geometry's own frame."""
-    child = next(iter(geom), None)
-    if child is None:
-        raise UrdfError(f"{where}: empty <geometry>")
-    if child.tag == "box":
-        h = _floats(child.get("size"), 3, f"{where} box size") / 2
-        return np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * h
-    if child.tag == "cylinder":
-        r, length = float(child.get("radius", "nan")), float(child.get("length", "nan"))
-        return np.array([[sx * r, sy * r, sz * length / 2] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
-    if child.tag == "sphere":
-        r = float(child.get("radius", "nan"))
-        return np.array([[sx * r, sy * r, sz * r] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
-    if child.tag == "mesh":
-        name = child.get("filename")
-        if not name:
-            raise UrdfError(f"{where}: <mesh> without filename")
-        scale = _floats(child.get("scale", "1 1 1"), 3, f"{where} mesh scale")
-        return _mesh_vertices(base_dir / name.removeprefix("package://"), scale, where)
-    raise UrdfError(f"{where}: unsupported geometry <{child.tag}>")
+DERIVED_FORMAT = 1  # part of the cache key of derived URDFs: bump it when their making changes
+MAPPING_KEYS = (
+    "category",
+    "parts",
+    "orientation",
+    "canonical_rotation",
+    "reverse_joints",
+    "keep_closed",
+    "scale",
+    "joint_dynamics",
+    "handles",
+    "about",
+)
 
 
 @dataclasses.dataclass(frozen=True)
 class UrdfAsset:
-    """A user object loaded from a URDF directory; implements :class:`tasks.assets.asset.Asset`."""
+    """A user object loaded from a URDF directory; implements :class:`tasks.assets.asset.Asset`.
+
+    Lengths (offsets, extents, handles, closed poses) are at ``scale``; ``joint_limits`` are
+    the derived URDF's, before scale.
+    """
 
     category: str
     instance_id: str
@@ -112,53 +99,121 @@ class UrdfAsset:
     extents: dict[str, FloatArray]
     child_joints: dict[str, str]
     handles: dict[str, Handle]
+    sim_urdf: Path | None = None
+    """The derived copy the simulator loads (see the module docstring); None: ``urdf``."""
+    scale: float = 1.0
+    scale_range: tuple[float, float] | None = None
+    """(lo, hi) when the scale is drawn per episode (:meth:`at_scale`)."""
+    joint_dynamics: dict[str, JointDynamics] = dataclasses.field(default_factory=dict)
+    joint_types: dict[str, str] = dataclasses.field(default_factory=dict)
+    joint_limits: dict[str, tuple[float, float]] = dataclasses.field(default_factory=dict)
+    closed_poses: dict[str, FloatArray] = dataclasses.field(default_factory=dict)
+    """(4, 4) every part frame in the root part frame, all joints closed."""
+    kept_closed: tuple[str, ...] = ()
+
+    def at_scale(self, scale: float) -> UrdfAsset:
+        """This asset with every length multiplied so that its scale is ``scale`` (cheap: no
+        file is read; the simulator scales the URDF when it builds it)."""
+        r = scale / self.scale
+
+        def moved(t: FloatArray) -> FloatArray:
+            return make_pose(t[:3, :3], t[:3, 3] * r)
+
+        handles = {
+            p: dataclasses.replace(
+                h, center=h.center * r, length=h.length * r, thickness=h.thickness * r, clearance=h.clearance * r
+            )
+            for p, h in self.handles.items()
+        }
+        return dataclasses.replace(
+            self,
+            scale=float(scale),
+            part_offsets={p: moved(t) for p, t in self.part_offsets.items()},
+            extents={p: e * r for p, e in self.extents.items()},
+            closed_poses={p: moved(t) for p, t in self.closed_poses.items()},
+            handles=handles,
+        )
+
+    def travel(self, part: str, scale: float | None = None) -> float:
+        """How far child ``part`` opens from closed to its upper limit: rad, or metres at
+        ``scale`` (default: this asset's)."""
+        lo, hi = self.joint_limits[part]
+        factor = 1.0 if self.joint_types[part] == "revolute" else (self.scale if scale is None else scale)
+        return (hi - lo) * factor
 
     def build(self, scene: Any, name: str) -> Any:
-        """Load the URDF into a ManiSkill scene as a fixed-root articulation."""
+        """Load the URDF into a ManiSkill scene as a fixed-root articulation at ``scale``, with
+        the mapping's joint dynamics."""
         import sapien
 
         loader = scene.create_urdf_loader()
         loader.fix_root_link = True
         loader.name = name
+        loader.scale = self.scale
+        urdf = self.sim_urdf or self.urdf
         try:
-            builder = loader.parse(str(self.urdf))["articulation_builders"][0]
+            builder = loader.parse(str(urdf))["articulation_builders"][0]
         except Exception as exc:
-            raise UrdfError(f"{self.urdf}: SAPIEN cannot load it: {exc}") from exc
+            raise UrdfError(f"{urdf}: SAPIEN cannot load it: {exc}") from exc
         builder.initial_pose = sapien.Pose(p=[0.0, 0.0, 1.0])
-        return builder.build(name=name)
+        articulation = builder.build(name=name)
+        joints = {j.name: j for j in articulation.active_joints}
+        for part, dyn in self.joint_dynamics.items():
+            joint = joints[self.child_joints[part]]
+            joint.set_friction(dyn.friction)
+            joint.set_drive_properties(stiffness=0.0, damping=dyn.damping)
+        return articulation
+
+
+def cache_dir() -> Path:
+    """Where derived URDF copies go: ``$APELOOP_CACHE``, else the user cache's ``apeloop``."""
+    if os.environ.get("APELOOP_CACHE"):
+        return Path(os.environ["APELOOP_CACHE"])
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "apeloop"
 
 
 def load_urdf_asset(directory: str | os.PathLike[str], mapping: str | os.PathLike[str] | None = None) -> UrdfAsset:
     """Read and validate a user asset; see the module docstring for the layout.
 
+    Args:
+        directory: The asset directory (``mobility.urdf``, ``semantics.txt``, meshes).
+        mapping: The mapping file; default ``directory/apeloop.json``.
+
+    Returns:
+        The asset; with a ``scale`` range, at the range's middle (the task draws one per
+        episode).
+
     Raises:
-        UrdfError: a missing or malformed file, a missing mesh, an unknown link or part, a
-            child that does not hang from the root on a revolute or prismatic joint.
+        UrdfError: a missing or malformed file or mapping value, a missing mesh, an unknown link
+            or part, a child that does not hang from the root on a revolute or prismatic joint.
     """
     d = Path(directory)
-    urdf = d / "mobility.urdf"
-    semantics = d / "semantics.txt"
     map_path = Path(mapping) if mapping is not None else d / MAPPING_FILE
-    for f in (urdf, semantics, map_path):
+    for f in (d / "mobility.urdf", d / "semantics.txt", map_path):
         if not f.is_file():
             raise UrdfError(f"{f}: missing (a user asset needs mobility.urdf, semantics.txt and a mapping file)")
-    try:
-        root = ET.parse(urdf).getroot()
-    except ET.ParseError as exc:
-        raise UrdfError(f"{urdf}: not valid XML: {exc}") from exc
     try:
         spec = json.loads(map_path.read_text())
     except json.JSONDecodeError as exc:
         raise UrdfError(f"{map_path}: not valid JSON: {exc}") from exc
-    unknown = set(spec) - {"category", "parts", "canonical_rotation", "handles"}
+    return asset_from_spec(d, spec, map_path)
+
+
+def asset_from_spec(d: Path, spec: Any, map_path: Path) -> UrdfAsset:
+    """:func:`load_urdf_asset` of a mapping already read (``map_path`` names it in errors)."""
+    urdf, semantics = d / "mobility.urdf", d / "semantics.txt"
+    if not isinstance(spec, dict):
+        raise UrdfError(f"{map_path}: must be a JSON object, got {type(spec).__name__}")
+    unknown = set(spec) - set(MAPPING_KEYS)
     if unknown:
-        raise UrdfError(f"{map_path}: unknown keys {sorted(unknown)}")
-    if "category" not in spec or "parts" not in spec or not spec["parts"]:
+        raise UrdfError(f"{map_path}: unknown keys {sorted(unknown)}; known: {list(MAPPING_KEYS)}")
+    if "category" not in spec or not isinstance(spec.get("parts"), dict) or not spec["parts"]:
         raise UrdfError(f"{map_path}: needs 'category' and a non-empty 'parts' mapping")
-    links = {str(link.get("name")): link for link in root.findall("link")}
-    joints = {c.get("link"): j for j in root.findall("joint") if (c := j.find("child")) is not None}
+    tree = UrdfTree(urdf)
+    links = tree.links
     semantic_links = {line.split()[0] for line in semantics.read_text().splitlines() if line.strip()}
-    part_links: dict[str, str] = dict(spec["parts"])
+    part_links: dict[str, str] = {str(p): str(link) for p, link in spec["parts"].items()}
     for part, link in part_links.items():
         if link not in links:
             raise UrdfError(
@@ -166,23 +221,39 @@ def load_urdf_asset(directory: str | os.PathLike[str], mapping: str | os.PathLik
             )
     names = tuple(part_links)
     root_link = part_links[names[0]]
-    child_joints: dict[str, str] = {}
     for part in names[1:]:
         link = part_links[part]
         if link not in semantic_links:
             raise UrdfError(f"{semantics}: link {link!r} of part {part!r} is not listed")
-        joint = joints.get(link)
-        if joint is None or joint.get("type") not in ("revolute", "prismatic"):
+        joint = tree.joints.get(link)
+        if joint is None or joint.type not in ("revolute", "prismatic"):
             raise UrdfError(
                 f"{urdf}: link {link!r} of part {part!r} must be the child of a revolute or prismatic joint"
             )
-        parent = joint.find("parent")
-        if parent is None or parent.get("link") != root_link:
-            raise UrdfError(
-                f"{urdf}: joint {joint.get('name')!r} of part {part!r} must hang from the root link {root_link!r}"
-            )
-        child_joints[part] = str(joint.get("name"))
+    lo_scale, hi_scale = m.scale_range(spec.get("scale", 1.0), str(map_path))
+    dynamics = m.joint_dynamics(spec.get("joint_dynamics", {}), names[1:], str(map_path))
+    for name in m.link_names(spec.get("reverse_joints", []), "reverse_joints", tree._elems, str(map_path)):
+        tree.reverse(name)
+    closed = m.link_names(spec.get("keep_closed", []), "keep_closed", links, str(map_path))
+    if set(closed) & set(part_links.values()):
+        raise UrdfError(f"{map_path}: 'keep_closed' names part links {sorted(set(closed) & set(part_links.values()))}")
+    # Links on fixed joints below the root can never move: weld them too, deepest first, so
+    # their pixels and boxes belong to a part rather than to nothing.
+    keep = {j.parent for j in tree.chain(root_link)} | set(part_links.values())
+    welded = set(closed) | {link for link, j in tree.joints.items() if j.type == "fixed" and link not in keep}
+    for link in sorted(welded, key=lambda n: (-tree.depth(n), n)):
+        tree.merge(link)
+    axes = m.orientation(spec["orientation"], str(map_path)) if "orientation" in spec else None
+    t_root = tree.reroot(root_link)
+    child_joints: dict[str, str] = {}
+    for part in names[1:]:
+        joint = tree.joints[part_links[part]]
+        if joint.parent != root_link:
+            raise UrdfError(f"{urdf}: joint {joint.name!r} of part {part!r} must hang from the root link {root_link!r}")
+        child_joints[part] = joint.name
     rotations = spec.get("canonical_rotation", {})
+    if not isinstance(rotations, dict):
+        raise UrdfError(f"{map_path}: 'canonical_rotation' must map links to 3x3 matrices, got {rotations!r}")
     offsets: dict[str, FloatArray] = {}
     extents: dict[str, FloatArray] = {}
     for part, link in part_links.items():
@@ -197,31 +268,26 @@ def load_urdf_asset(directory: str | os.PathLike[str], mapping: str | os.PathLik
             pts.append(local @ t[:3, :3].T + t[:3, 3])
         if not pts:
             raise UrdfError(f"{urdf}: link {link!r} of part {part!r} has no collision geometry")
-        rot = np.asarray(rotations.get(link, np.eye(3)), dtype=np.float64)
+        if link in rotations:
+            try:
+                rot = np.asarray(rotations[link], dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise UrdfError(f"{map_path}: canonical_rotation of {link!r} is not a matrix: {exc}") from exc
+        elif axes is not None:
+            # The object's axes, from the URDF root frame into this link's frame at closed.
+            rot = tree.pose(link)[:3, :3].T @ t_root[:3, :3].T @ axes
+        else:
+            rot = np.eye(3)
         if rot.shape != (3, 3) or not np.allclose(rot @ rot.T, np.eye(3), atol=1e-6):
             raise UrdfError(f"{map_path}: canonical_rotation of {link!r} is not a rotation matrix")
         canon = np.concatenate(pts) @ rot  # (N, 3) in canonical axes
         lo, hi = canon.min(axis=0), canon.max(axis=0)
-        half = np.maximum((hi - lo) / 2, 1e-4)
         offsets[part] = make_pose(rot, rot @ ((lo + hi) / 2))
-        extents[part] = half
-    handles: dict[str, Handle] = {}
-    for part, h in spec.get("handles", {}).items():
-        if part not in names[1:]:
-            raise UrdfError(f"{map_path}: handle for unknown child part {part!r}; children are {list(names[1:])}")
-        try:
-            handles[part] = Handle(
-                part,
-                np.asarray(h["center"], float),
-                np.asarray(h["axis"], float),
-                np.asarray(h["normal"], float),
-                float(h["length"]),
-                float(h["thickness"]),
-                float(h.get("clearance", 0.0)),
-            )
-        except KeyError as exc:
-            raise UrdfError(f"{map_path}: handle of {part!r} lacks {exc}") from exc
-    return UrdfAsset(
+        extents[part] = np.maximum((hi - lo) / 2, 1e-4)
+    root_frame = invert_pose(offsets[names[0]])
+    closed_poses = {p: root_frame @ tree.pose(part_links[p]) @ offsets[p] for p in names}
+    sim_urdf = _write_derived(tree, d, spec)
+    asset = UrdfAsset(
         category=str(spec["category"]),
         instance_id=f"urdf/{d.name}",
         urdf=urdf,
@@ -230,5 +296,41 @@ def load_urdf_asset(directory: str | os.PathLike[str], mapping: str | os.PathLik
         part_offsets=offsets,
         extents=extents,
         child_joints=child_joints,
-        handles=handles,
+        handles=m.handles(spec.get("handles", {}), names[1:], map_path),
+        sim_urdf=sim_urdf,
+        joint_dynamics=dynamics,
+        joint_types={p: tree.joints[part_links[p]].type for p in names[1:]},
+        joint_limits={p: tree.joints[part_links[p]].limits for p in names[1:]},
+        closed_poses=closed_poses,
+        kept_closed=tuple(closed),
     )
+    if lo_scale == hi_scale:
+        return asset.at_scale(lo_scale)
+    return dataclasses.replace(asset.at_scale((lo_scale + hi_scale) / 2), scale_range=(lo_scale, hi_scale))
+
+
+def _write_derived(tree: UrdfTree, d: Path, spec: dict[str, Any]) -> Path:
+    """Write the edited tree (and fixed copies of meshes whose textures are missing) into the
+    cache, named by what it was made from; returns the URDF's path."""
+    parts = list(spec["parts"].values())
+    edits = {"root": parts[0], "links": sorted(parts), **{k: spec.get(k) for k in ("reverse_joints", "keep_closed")}}
+    made = json.dumps({"format": DERIVED_FORMAT, **edits}, sort_keys=True).encode()
+    key = hashlib.sha256(tree.path.read_bytes() + made + str(d.resolve()).encode()).hexdigest()[:16]
+    folder = cache_dir() / "urdf" / f"{d.name}-{key}"
+    if not (folder / "mobility.urdf").is_file():
+        # Built aside and renamed into place: parallel workers never read a half-written copy.
+        tmp = folder.with_name(f".{folder.name}.{uuid.uuid4().hex}")
+        try:
+            robot = tree.absolute_copy(d)
+            strip_missing_textures(robot, tmp / "meshes", folder / "meshes")
+            tmp.mkdir(parents=True, exist_ok=True)
+            ET.ElementTree(robot).write(tmp / "mobility.urdf", encoding="unicode", xml_declaration=True)
+            os.replace(tmp, folder)
+        except OSError as exc:
+            if not (folder / "mobility.urdf").is_file():  # another process won the race: fine
+                raise UrdfError(
+                    f"{folder}: cannot write the derived URDF (set APELOOP_CACHE to a writable directory): {exc}"
+                ) from exc
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+    return folder / "mobility.urdf"

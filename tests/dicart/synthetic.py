@@ -38,7 +38,7 @@ def _box_points(pose: np.ndarray, ext: np.ndarray, n: int, rng: np.random.Genera
 
 def sample(category: str, rng: np.random.Generator, n_points: int) -> dict[str, np.ndarray]:
     """One sample's arrays (points (M, 3), labels (M,), poses (P, 4, 4), extents (P, 3), axes,
-    pivots (J, 3), states (J,)), camera frame."""
+    pivots (J, 3), states (J,)), camera frame, and the camera's extrinsics (4, 4)."""
     n_parts, kind = LAYOUTS[category]
     camera = Rotation.from_euler("x", -np.pi / 2 - rng.uniform(0.4, 1.0))  # looking down at the object
     r_p = (camera * Rotation.from_euler("zxy", [rng.uniform(-np.pi, np.pi), *rng.normal(0, 0.05, 2)])).as_matrix()
@@ -76,6 +76,7 @@ def sample(category: str, rng: np.random.Generator, n_points: int) -> dict[str, 
         "axes": np.stack([r_p @ u_p] * (n_parts - 1)).astype(np.float32),
         "pivots": np.stack([r_p @ q_p + t_p] * (n_parts - 1)).astype(np.float32),
         "states": states.astype(np.float32),
+        "extrinsics": _pose(camera.as_matrix(), np.zeros(3)),  # world-to-camera: the object is camera * its world pose
     }
 
 

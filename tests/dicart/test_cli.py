@@ -4,6 +4,7 @@ what they pass on, and that the parser stays cheap to import."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import subprocess
 import sys
@@ -31,8 +32,12 @@ BEFORE: dict[str, tuple[list[str], dict[str, Any]]] = {
     "train": (
         ["--category", "laptop", "--data", "T", "--val", "V", "--out", "O"],
         {"category": "laptop", "data": "T", "val": "V", "epochs": 60, "samples": 0, "normals": True, "moments": True}
-        | {"rot_weight": 1.0, "memory_points": 128, "batch": 64, "seed": 0, "threads": 2, "out": "O"},
+        | {"rot_weight": 1.0, "memory_points": 128, "batch": 64, "seed": 0, "threads": 2, "out": "O"}
+        # added since: what training depends on, each a TrainConfig field of the same default
+        | {"lr": 1e-3, "lr_min": 1e-5, "aug_deg": 10.0, "uniform_mix": 0.1, "score_clean": True}
+        | {"label_sigma": 1.0, "frame": "gravity"},
     ),
+    "fit-mean-pose": (["--category", "drawer", "--data", "D"], {"category": "drawer", "data": "D", "out": None}),
     "bench-dicart": (
         [],
         {"category": "drawer", "steps": 100, "hypotheses": 1, "repeats": 20, "threads": 2, "checkpoint": None}
@@ -69,9 +74,9 @@ def test_categories_are_the_registered_ones() -> None:
     with pytest.raises(SystemExit):
         parser.parse_args(["gen-data", "--category", "chair", "--samples", "1", "--out", "D"])
     args = parser.parse_args(["train", "--category", "drawer", "--data", "T", "--val", "V", "--out", "O"])
-    assert {k: getattr(args, k) for k in ("epochs", "batch", "samples", "normals", "moments", "rot_weight")} == {
-        k: getattr(TrainConfig("drawer"), k) for k in ("epochs", "batch", "samples", "normals", "moments", "rot_weight")
-    }
+    shared = [k for k in vars(args) if k in {f.name for f in dataclasses.fields(TrainConfig)} and k != "category"]
+    assert len(shared) == 15
+    assert {k: getattr(args, k) for k in shared} == {k: getattr(TrainConfig("drawer"), k) for k in shared}
 
 
 def test_importing_the_commands_does_not_import_torch_or_the_simulator() -> None:
@@ -117,6 +122,19 @@ def test_train_writes_a_checkpoint_of_the_options(
         "0",
         "--memory-points",
         "16",
+        "--lr",
+        "0.002",
+        "--lr-min",
+        "0.0001",
+        "--aug-deg",
+        "5",
+        "--uniform-mix",
+        "0.2",
+        "--no-score-clean",
+        "--label-sigma",
+        "2",
+        "--frame",
+        "camera",
     ]
     try:
         assert _run([*argv, "--seed", "3", "--threads", "1", "--out", str(out)]) == 0
@@ -124,7 +142,21 @@ def test_train_writes_a_checkpoint_of_the_options(
         torch.set_num_threads(threads)
     _, ckpt = load_network(out / "model.pt")
     want = TrainConfig(
-        "laptop", epochs=1, batch=4, seed=3, normals=False, moments=False, rot_weight=0.0, memory_points=16
+        "laptop",
+        epochs=1,
+        batch=4,
+        seed=3,
+        normals=False,
+        moments=False,
+        rot_weight=0.0,
+        memory_points=16,
+        lr=0.002,
+        lr_min=0.0001,
+        aug_deg=5.0,
+        uniform_mix=0.2,
+        score_clean=False,
+        label_sigma=2.0,
+        frame="camera",
     )
     assert ckpt.train == want
     assert f"wrote {out / 'model.pt'}" in capsys.readouterr().out
@@ -168,7 +200,7 @@ def _summary(task: str) -> dict[str, Any]:
 
 def test_accuracy_prints_the_table_and_writes_json(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     runs = []
-    for task in ("OpenLaptop-v1", "PushCube-v1"):
+    for task in ("OpenLaptop-v2", "PushCube-v1"):
         run = tmp_path / task
         run.mkdir()
         (run / "summary.json").write_text(json.dumps(_summary(task)))
@@ -179,4 +211,4 @@ def test_accuracy_prints_the_table_and_writes_json(tmp_path: Path, capsys: pytes
     assert "| base | rotation (deg) | 3 | 1.5 | 0 | 3.2 | yes |" in captured.out
     assert "the paper has no numbers for PushCube-v1" in captured.err
     (row,) = json.loads((tmp_path / "acc.json").read_text())
-    assert row["task"] == "OpenLaptop-v1" and row["estimator"] == "dicart" and row["run"] == runs[0]
+    assert row["task"] == "OpenLaptop-v2" and row["estimator"] == "dicart" and row["run"] == runs[0]

@@ -13,9 +13,10 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from dicart.errors import DICArtError, DICArtEstimatorError
-from dicart.estimator import DICArtEstimator, mean_rotation, to_estimate
+from dicart.estimator import DICArtEstimator, to_estimate
 from harness.contract import DRAWER, LAPTOP, EstimatorError, Goal, Observation
 from harness.contract.geometry import axis_angle_matrix
+from harness.contract.geometry import chordal_mean as mean_rotation
 from harness.eval.factory import make_estimator
 from tests.dicart.conftest import FIXTURES
 

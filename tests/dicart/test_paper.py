@@ -11,7 +11,7 @@ from tests.dicart.test_cli import _summary
 pytestmark = pytest.mark.unit
 
 
-def _run(rot_mean: float, failed: int, task: str = "OpenLaptop-v1") -> RunSummary:
+def _run(rot_mean: float, failed: int, task: str = "OpenLaptop-v2") -> RunSummary:
     d = _summary(task)
     d["per_part"]["base"]["rotation_error_deg"] = {"mean": rot_mean, "median": rot_mean / 2, "n": 10, "failed": failed}
     return RunSummary.from_dict(d)

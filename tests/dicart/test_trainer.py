@@ -33,10 +33,12 @@ def _log(out: Path) -> list[dict]:
     return [json.loads(line) for line in (out / "log.jsonl").read_text().splitlines()]
 
 
-@pytest.mark.parametrize("run", ["drawer", "laptop"])
-def test_a_tiny_run_reproduces_the_losses_written_before_the_reshape(run: str, tmp_path: Path) -> None:
-    """The same data and configuration give the same losses as the code at 5aa7238 (see
-    ``fixtures/README.md``); the tolerance only absorbs float rounding of other CPUs."""
+@pytest.mark.parametrize("run", ["drawer", "laptop", "drawer-defaults", "laptop-defaults"])
+def test_a_tiny_run_reproduces_the_reference_losses(run: str, tmp_path: Path) -> None:
+    """The same data and configuration give the same losses as the reference (see
+    ``fixtures/README.md``: ``drawer`` and ``laptop`` written by the code at 5aa7238, with the
+    options that code had; ``*-defaults`` with today's defaults); the tolerance only absorbs
+    float rounding of other CPUs."""
     ref = json.loads((FIXTURES / "train_reference.json").read_text())[run]
     data = write_dataset(tmp_path / "data", ref["options"]["category"], 8)
     train(TrainConfig(**ref["options"], **TINY), data, data, tmp_path / "run", log=_quiet)

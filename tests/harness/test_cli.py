@@ -12,14 +12,14 @@ from harness.cli import build_parser, main
 @pytest.mark.parametrize(
     "argv, message",
     [
-        (["--task", "OpenDrwer-v1", "--estimator", "oracle"], "did you mean 'OpenDrawer-v1'"),
-        (["--task", "OpenDrawer-v1", "--estimator", "orcale"], "did you mean 'oracle'"),
-        (["--task", "OpenDrawer-v1", "--estimator", "oracle:x"], "malformed spec"),
-        (["--task", "OpenDrawer-v1", "--estimator", "noisy-oracle:rot_deg=true"], "finite number"),
-        (["--task", "OpenDrawer-v1", "--estimator", "oracle", "--policy", "grasp-pul"], "did you mean 'grasp-pull'"),
-        (["--task", "OpenDrawer-v1", "--estimator", "oracle", "--policy", "grasp-pull:nope=1"], "rejects options"),
-        (["--task", "OpenDrawer-v1", "--estimator", "oracle", "--workers", "-1"], "workers must be >= 0"),
-        (["--task", "OpenDrawer-v1", "--estimator", "oracle", "--episodes", "1000000000"], "episodes must lie in"),
+        (["--task", "OpenDrwer-v1", "--estimator", "oracle"], "did you mean 'OpenDrawer-v2'"),
+        (["--task", "OpenDrawer-v2", "--estimator", "orcale"], "did you mean 'oracle'"),
+        (["--task", "OpenDrawer-v2", "--estimator", "oracle:x"], "malformed spec"),
+        (["--task", "OpenDrawer-v2", "--estimator", "noisy-oracle:rot_deg=true"], "finite number"),
+        (["--task", "OpenDrawer-v2", "--estimator", "oracle", "--policy", "grasp-pul"], "did you mean 'grasp-pull'"),
+        (["--task", "OpenDrawer-v2", "--estimator", "oracle", "--policy", "grasp-pull:nope=1"], "rejects options"),
+        (["--task", "OpenDrawer-v2", "--estimator", "oracle", "--workers", "-1"], "workers must be >= 0"),
+        (["--task", "OpenDrawer-v2", "--estimator", "oracle", "--episodes", "1000000000"], "episodes must lie in"),
     ],
 )
 def test_bad_command_lines_get_one_clear_line(
@@ -39,7 +39,7 @@ def _eval_on_asset(asset: Path, out: Path) -> int:
         [
             "eval",
             "--task",
-            "OpenLaptop-v1",
+            "OpenLaptop-v2",
             "--estimator",
             "oracle",
             "--asset",
@@ -89,7 +89,7 @@ def test_a_malformed_baseline_is_exit_2_naming_the_file(
 ) -> None:
     run = tmp_path / "run"
     run.mkdir()
-    src = Path(__file__).parents[1] / "baselines" / "ci-OpenDrawer-v1-oracle.json"
+    src = Path(__file__).parents[1] / "baselines" / "ci-OpenDrawer-v2-oracle.json"
     baseline = json.loads(src.read_text())
     summary = {
         "task": baseline["task"], "estimator": baseline["estimator"], "episodes": 1, "successes": 1,
@@ -123,7 +123,7 @@ def test_a_checkpoint_or_option_that_would_fail_every_episode_fails_before_any_o
     laptop = Path(__file__).parents[2] / "dicart" / "checkpoints" / "laptop.pt"
     option = option.replace("CORRUPT", str(corrupt)).replace("LAPTOP", str(laptop))
     out = tmp_path / "out"
-    argv = ["eval", "--task", "OpenDrawer-v1", "--estimator", f"dicart:{option}", "--episodes", "2", "--out", str(out)]
+    argv = ["eval", "--task", "OpenDrawer-v2", "--estimator", f"dicart:{option}", "--episodes", "2", "--out", str(out)]
     assert main([*argv, "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and fragment in err[0]

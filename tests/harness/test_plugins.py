@@ -59,7 +59,7 @@ def test_plugin_estimators_work_by_name_and_faults_are_recorded(plugin_path: Pat
     for spec in ("test-centroid:scale=2", "test-sneaky", "test-crash", "test-hang"):
         out = tmp_path / spec.replace(":", "_").replace("=", "_")
         proc = _eval(
-            plugin_path, out, "--task", "OpenLaptop-v1", "--estimator", spec, "--episodes", "2",
+            plugin_path, out, "--task", "OpenLaptop-v2", "--estimator", spec, "--episodes", "2",
             "--workers", "1", "--episode-timeout", "300", "--estimator-timeout", "5",
         )  # fmt: skip
         assert proc.returncode == 0, proc.stderr[-2000:]
@@ -83,7 +83,7 @@ def test_a_subclass_posing_as_the_oracle_gets_no_ground_truth(plugin_path: Path,
         plugin_path,
         out,
         "--task",
-        "OpenDrawer-v1",
+        "OpenDrawer-v2",
         "--estimator",
         "test-fake-oracle",
         "--episodes",
@@ -111,7 +111,7 @@ import apeloop_test_plugin as plugin
 from harness.eval.config import EvalConfig
 from harness.eval.episode import run_episode
 from harness.eval.factory import make_policy, make_task_env
-config = EvalConfig("OpenLaptop-v1", "test-centroid", episodes=1)
+config = EvalConfig("OpenLaptop-v2", "test-centroid", episodes=1)
 env = make_task_env(config)
 for cheat in (plugin.StackCheat(), plugin.GcCheat()):
     record = run_episode(env, cheat, make_policy(config.policy), 0, config).to_dict()
@@ -125,7 +125,7 @@ for cheat in (plugin.StackCheat(), plugin.GcCheat()):
     errors = {}
     for spec in ("test-centroid", "test-cheat-stack", "test-cheat-gc"):
         out = tmp_path / spec
-        proc = _eval(plugin_path, out, "--task", "OpenLaptop-v1", "--estimator", spec, "--episodes", "2")
+        proc = _eval(plugin_path, out, "--task", "OpenLaptop-v2", "--estimator", spec, "--episodes", "2")
         assert proc.returncode == 0, proc.stderr[-2000:]
         assert not any(r["success"] for r in _records(out))
         errors[spec] = _target_errors(out)
@@ -153,11 +153,11 @@ def test_a_new_task_policy_and_estimator_are_one_module_and_one_entry_point_each
 
 
 def test_unknown_task_and_policy_names_are_one_line_errors(plugin_path: Path, tmp_path: Path) -> None:
-    proc = _eval(plugin_path, tmp_path / "x", "--task", "ToyOpenDrawer-v1", "--estimator", "oracle")
+    proc = _eval(plugin_path, tmp_path / "x", "--task", "ToyOpenDrawer-v2", "--estimator", "oracle")
     assert proc.returncode == 2 and "did you mean 'ToyOpenDrawer-v0'" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
     proc = _eval(
-        plugin_path, tmp_path / "y", "--task", "OpenDrawer-v1", "--estimator", "oracle", "--policy", "test-hol"
+        plugin_path, tmp_path / "y", "--task", "OpenDrawer-v2", "--estimator", "oracle", "--policy", "test-hol"
     )
     assert proc.returncode == 2 and "did you mean 'test-hold'" in proc.stderr
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()

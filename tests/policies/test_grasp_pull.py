@@ -60,7 +60,7 @@ def _play(policy: GraspPullPolicy, plan: dict[str, Any], state: Callable[[str, i
     return n
 
 
-@pytest.mark.parametrize("task", ["OpenDrawer-v1", "OpenLaptop-v1"])
+@pytest.mark.parametrize("task", ["OpenDrawer-v2", "OpenLaptop-v2"])
 def test_the_plan_from_an_estimate_is_the_recorded_one(policy: GraspPullPolicy, task: str) -> None:
     """Waypoints depend on the estimate only: the reference episode's estimate gives its plan."""
     want = _reference(task)["plan"]
@@ -71,7 +71,7 @@ def test_the_plan_from_an_estimate_is_the_recorded_one(policy: GraspPullPolicy, 
 
 
 def test_the_plan_is_played_segment_by_segment(policy: GraspPullPolicy) -> None:
-    _start(policy, "OpenDrawer-v1")
+    _start(policy, "OpenDrawer-v2")
     assert policy._plan is not None
     n = _play(policy, {}, lambda phase, k: _robot())
     assert n == sum(seg.steps for seg in policy._plan.segments)
@@ -79,7 +79,7 @@ def test_the_plan_is_played_segment_by_segment(policy: GraspPullPolicy) -> None:
 
 
 def _drawer_outcome(policy: GraspPullPolicy, state: Callable[[str, int], RobotState], success: bool = False) -> Any:
-    plan = _start(policy, "OpenDrawer-v1")
+    plan = _start(policy, "OpenDrawer-v2")
     grasp = np.asarray(plan["grasp_point"])
 
     def at_grasp(phase: str, k: int) -> RobotState:
@@ -109,12 +109,12 @@ def test_a_held_handle_that_did_not_open_is_a_timeout(policy: GraspPullPolicy) -
 
 
 def test_a_hand_blocked_short_of_the_handle_is_a_collision(policy: GraspPullPolicy) -> None:
-    plan = _start(policy, "OpenDrawer-v1")
+    plan = _start(policy, "OpenDrawer-v2")
     off = np.asarray(plan["grasp_point"]) + np.array([0.031, 0.0, 0.0])
     _play(policy, plan, lambda phase, k: _robot(0.01, off))
     out = policy.outcome(False, [0.0])
     assert out.failure == "collision" and out.diagnostics["grasp_tracking_error_m"] == pytest.approx(0.031)
-    _start(policy, "OpenDrawer-v1")
+    _start(policy, "OpenDrawer-v2")
     near = np.asarray(plan["grasp_point"]) + np.array([0.029, 0.0, 0.0])
     _play(policy, plan, lambda phase, k: _robot(0.01, near))
     assert policy.outcome(False, [0.0]).failure == "timeout"
@@ -125,7 +125,7 @@ def test_success_is_no_failure_whatever_the_robot_did(policy: GraspPullPolicy) -
 
 
 def test_an_episode_that_ends_inside_a_segment_is_judged_on_it(policy: GraspPullPolicy) -> None:
-    plan = _start(policy, "OpenDrawer-v1")
+    plan = _start(policy, "OpenDrawer-v2")
     assert policy._plan is not None
     close_at = next(i for i, s in enumerate(policy._plan.segments) if s.phase == "grasp")
     before = sum(s.steps for s in policy._plan.segments[:close_at])
@@ -140,14 +140,14 @@ def test_an_episode_that_ends_inside_a_segment_is_judged_on_it(policy: GraspPull
 
 
 def test_a_lid_that_never_moved_is_a_missed_grasp(policy: GraspPullPolicy) -> None:
-    plan = _start(policy, "OpenLaptop-v1")
+    plan = _start(policy, "OpenLaptop-v2")
     _play(policy, plan, lambda phase, k: _robot(0.0, plan["grasp_point"]))
     assert policy.outcome(False, [0.0, np.deg2rad(4.9)]).failure == "missed_grasp"
     assert policy.outcome(False, [0.0, np.deg2rad(5.1)]).failure == "timeout"
 
 
 def test_an_unreachable_part_is_no_ik_solution(policy: GraspPullPolicy) -> None:
-    record = _reference("OpenDrawer-v1")
+    record = _reference("OpenDrawer-v2")
     far = ArticulationEstimate.from_dict(record["estimate"]).transformed(make_pose(translation=[3.0, 0.0, 0.0]))
     with pytest.raises(PolicyError) as info:
         policy.start(far, Goal(record["target_part"], 0.15), _robot())

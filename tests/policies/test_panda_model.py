@@ -18,8 +18,8 @@ def _random_arm(rng: np.random.Generator, n: int) -> np.ndarray:
 
 @pytest.mark.sim
 def test_kinematic_model_matches_the_simulated_panda() -> None:
-    TASKS.get("OpenDrawer-v1")  # registers the task
-    env = gym.make("OpenDrawer-v1", obs_mode="none")
+    TASKS.get("OpenDrawer-v2")  # registers the task
+    env = gym.make("OpenDrawer-v2", obs_mode="none")
     env.reset(seed=0)
     base: Any = env.unwrapped
     model = load_panda_model()

@@ -193,13 +193,13 @@ def test_points_lie_in_their_ground_truth_boxes(task_env: Any) -> None:
 
 def test_bad_arguments_raise_clear_errors() -> None:
     with pytest.raises(TaskError, match="unknown split"):
-        gym.make("OpenDrawer-v1", split="holdout")
+        gym.make("OpenDrawer-v2", split="holdout")
     with pytest.raises(TaskError, match="outside split"):
-        gym.make("OpenDrawer-v1", split="val", instance=200)
+        gym.make("OpenDrawer-v2", split="val", instance=200)
     with pytest.raises(TaskError, match="num_envs=1"):
-        gym.make("OpenLaptop-v1", num_envs=4)
+        gym.make("OpenLaptop-v2", num_envs=4)
     with pytest.raises(TaskError, match="unknown depth noise"):
-        gym.make("OpenLaptop-v1", depth_noise="terrible")
+        gym.make("OpenLaptop-v2", depth_noise="terrible")
 
 
 @pytest.mark.parametrize(("cls", "other"), [(OpenDrawerEnv, "laptop"), (OpenLaptopEnv, "drawer")])

@@ -61,14 +61,14 @@ def test_demo_prints_every_episode(monkeypatch: pytest.MonkeyPatch, capsys: pyte
 
     def fake_run(out: Path, episodes: int = 3, seed: int = 0) -> dict[str, Any]:
         calls.append((out, episodes, seed))
-        return {"OpenDrawer-v1": [record]}
+        return {"OpenDrawer-v2": [record]}
 
     monkeypatch.setattr(demo, "run", fake_run)
     args = _parser().parse_args(["demo", "--out", "d", "--episodes", "1", "--seed", "4"])
     assert args.func(args) == 0
     assert calls == [(Path("d"), 1, 4)]
     out = capsys.readouterr().out
-    assert "OpenDrawer-v1 seed=4 drawer/test/1 target=drawer_1 pixels=10" in out and "wrote d/summary.json" in out
+    assert "OpenDrawer-v2 seed=4 drawer/test/1 target=drawer_1 pixels=10" in out and "wrote d/summary.json" in out
 
 
 def test_bench_tasks_prints_and_writes_json(

@@ -16,7 +16,7 @@ pytestmark = pytest.mark.sim
 def test_demo_writes_images_and_summary(tmp_path: Path) -> None:
     summary = demo.run(tmp_path, episodes=1, seed=0)
     assert json.loads((tmp_path / "summary.json").read_text()) == summary
-    assert [r["instance"] for r in summary["OpenDrawer-v1"]] == ["drawer/test/170"]  # the reference's seed 0
+    assert [r["instance"] for r in summary["OpenDrawer-v2"]] == ["drawer/test/170"]  # the reference's seed 0
     for tid, records in summary.items():
         (record,) = records
         image = imageio.imread(tmp_path / tid / "episode_0.png")

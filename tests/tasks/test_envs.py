@@ -22,7 +22,7 @@ pytestmark = pytest.mark.sim
 
 
 def test_tasks_are_registered_under_their_categories_ids() -> None:
-    assert tasks.TASK_IDS == (DRAWER.task_id, LAPTOP.task_id) == ("OpenDrawer-v1", "OpenLaptop-v1")
+    assert tasks.TASK_IDS == (DRAWER.task_id, LAPTOP.task_id) == ("OpenDrawer-v2", "OpenLaptop-v2")
     for cls, category in ((OpenDrawerEnv, DRAWER), (OpenLaptopEnv, LAPTOP)):
         assert cls.category is category
         assert TASKS.get(category.task_id) is cls
@@ -39,7 +39,7 @@ def test_only_the_task_modules_register(module: str, registered: bool) -> None:
 
 
 def test_drawer_success_needs_the_target_only() -> None:
-    env = gym.make("OpenDrawer-v1", obs_mode="none", success_distance=0.15)
+    env = gym.make("OpenDrawer-v2", obs_mode="none", success_distance=0.15)
     env.reset(seed=4)
     base: Any = env.unwrapped
     assert base.success_amount == DRAWER.success_amount
@@ -55,7 +55,7 @@ def test_drawer_success_needs_the_target_only() -> None:
 
 
 def test_laptop_success_and_lid_is_held_by_friction() -> None:
-    env = gym.make("OpenLaptop-v1", obs_mode="none")
+    env = gym.make("OpenLaptop-v2", obs_mode="none")
     for seed in range(3):
         env.reset(seed=seed)
         base: Any = env.unwrapped

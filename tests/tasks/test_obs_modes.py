@@ -142,13 +142,11 @@ def test_pointcloud_is_the_back_projected_depth(make: Any, task: str) -> None:
     xyz = obs["pointcloud"]["xyzw"][0, :, :3].numpy().reshape(H, W, 3)
     seg = obs["pointcloud"]["segmentation"][0, :, 0].numpy().reshape(H, W)
     np.testing.assert_array_equal(seg, cap.part_labels)
-    # The renderer's pixel (u, v) is centred at (u + 0.5, v + 0.5) of SAPIEN's intrinsics (cx =
-    # W / 2); tasks.points.backproject, which the estimators' clouds come from, takes it at
-    # (u, v): a half-pixel shift (0.5 z / f), kept so that episodes stay reproducible.
-    centred = cap.intrinsics.copy()
-    centred[:2, 2] -= 0.5
+    # The task's intrinsics follow OpenCV (pixel centres at integer coordinates), so the
+    # estimator's back-projection lands on the renderer's own points.
+    np.testing.assert_allclose(cap.intrinsics[:2, 2], [W / 2 - 0.5, H / 2 - 0.5])
     v, u = np.nonzero(cap.mask)
-    expected = transform_points(invert_pose(cap.extrinsics), backproject(cap.depth, centred, cap.mask))
+    expected = transform_points(invert_pose(cap.extrinsics), backproject(cap.depth, cap.intrinsics, cap.mask))
     assert np.abs(xyz[v, u] - expected).max() < 1.5e-3  # millimetre textures on both sides
     gt = base.ground_truth()
     for label, part in enumerate(gt.parts):

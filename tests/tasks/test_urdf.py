@@ -10,10 +10,12 @@ import numpy as np
 import pytest
 
 from harness.contract.geometry import rpy_matrix
+from tasks.assets.partnet import import_asset
 from tasks.assets.urdf import UrdfError, _origin, load_urdf_asset
 from tasks.errors import TaskError
 from tasks.open_drawer import OpenDrawerEnv
 from tasks.open_laptop import OpenLaptopEnv
+from tests.tasks.assets.partnet_fixture import write_cabinet
 from tests.tasks.user_asset import URDF, write_asset
 
 pytestmark = pytest.mark.unit
@@ -87,7 +89,9 @@ def test_broken_urdf_inputs_name_the_file_and_problem(tmp_path: Path) -> None:
 
 def test_check_asset_accepts_a_fitting_asset(tmp_path: Path) -> None:
     OpenLaptopEnv.check_asset(str(write_asset(tmp_path / "notebook")))
-    OpenDrawerEnv.check_asset(write_asset(tmp_path / "cabinet", category="drawer"))
+    cabinet = write_cabinet(tmp_path / "cabinet")  # the drawer category needs three drawers
+    import_asset(cabinet)
+    OpenDrawerEnv.check_asset(cabinet)
 
 
 def test_check_asset_refuses_a_broken_asset_naming_the_file(tmp_path: Path) -> None:
@@ -104,6 +108,6 @@ def test_check_asset_refuses_a_broken_asset_naming_the_file(tmp_path: Path) -> N
 def test_check_asset_refuses_another_category(tmp_path: Path) -> None:
     d = write_asset(tmp_path / "notebook")
     with pytest.raises(
-        UrdfError, match=rf"^{re.escape(str(d))}: the asset is a 'laptop' .*OpenDrawer-v1 needs a 'drawer'$"
+        UrdfError, match=rf"^{re.escape(str(d))}: the asset is a 'laptop' .*OpenDrawer-v2 needs a 'drawer'$"
     ):
         OpenDrawerEnv.check_asset(str(d))

@@ -67,7 +67,7 @@ def test_the_flow_decider_branches_are_the_exact_posterior(mix: float) -> None:
     for (t, s), i, j in itertools.product(PAIRS, range(K), range(K + 1)):
         if _between(0, t, mix)[i, j] == 0:  # x_t = j cannot come from x0 = i
             continue
-        lam1, lam2, beta = d.flow_coefficients(torch.tensor([[j]]), _alpha(t), _alpha(s))
+        lam1, lam2, beta = d.commit_coefficients(torch.tensor([[j]]), _alpha(t), _alpha(s))
         onehot = np.eye(K + 1)
         if j == i:
             got = lam1.item() * onehot[j] + (1 - lam1.item()) * qn
@@ -82,11 +82,11 @@ def test_the_flow_decider_branches_are_the_exact_posterior(mix: float) -> None:
 @pytest.mark.parametrize(
     ("mix", "i", "j", "t", "s"), [(0.0, 2, 4, 5, 3), (0.5, 1, 1, 4, 2), (0.5, 1, 3, 4, 2), (0.5, 0, 4, 3, 2)]
 )
-def test_flow_steps_are_drawn_with_the_posteriors_frequencies(mix: float, i: int, j: int, t: int, s: int) -> None:
+def test_commit_steps_are_drawn_with_the_posteriors_frequencies(mix: float, i: int, j: int, t: int, s: int) -> None:
     d = DiscreteDiffusion(bins=K, steps=T, uniform_mix=mix)
     n = 40_000
     x, x0_hat = torch.full((n, 1), j), torch.full((n, 1), i)
-    nxt = d.flow_step(x, x0_hat, _alpha(t), _alpha(s), torch.Generator().manual_seed(4))
+    nxt = d.commit_step(x, x0_hat, _alpha(t), _alpha(s), torch.Generator().manual_seed(4))
     freq = np.bincount(nxt.ravel().numpy(), minlength=K + 1) / n
     np.testing.assert_allclose(freq, _posterior(i, j, s, t, mix), atol=0.01)
 
@@ -149,7 +149,7 @@ def test_both_reverse_processes_recover_x0_from_a_perfect_denoiser() -> None:
     for mix in (0.0, 0.3):
         d = DiscreteDiffusion(bins=12, steps=100, uniform_mix=mix)
         target = torch.randint(0, 12, (1, 24), generator=torch.Generator().manual_seed(1))
-        for reverse in ("flow", "vanilla"):
+        for reverse in ("flow", "commit", "vanilla"):
             x, probs = d.sample(
                 _perfect(target, 12),
                 batch=3,
@@ -168,7 +168,7 @@ def test_flow_decider_unmasks_at_the_schedule_rate() -> None:
     d = DiscreteDiffusion(bins=8, steps=100)
     x = torch.full((2000, 8), 8)
     x0_hat = torch.zeros(2000, 8, dtype=torch.int64)
-    nxt = d.flow_step(x, x0_hat, a_t=0.2, a_s=0.5, generator=torch.Generator().manual_seed(3), tau=1.0)
+    nxt = d.commit_step(x, x0_hat, a_t=0.2, a_s=0.5, generator=torch.Generator().manual_seed(3))
     still = (nxt == 8).float().mean().item()
     assert abs(still - (1 - 0.5) / (1 - 0.2)) < 0.02
 
@@ -190,12 +190,12 @@ class _Recorder:
         return logits
 
 
-def test_unmasked_tokens_never_change_under_the_flow_decider_with_pure_mask_noise() -> None:
+def test_unmasked_tokens_never_change_under_commit_with_pure_mask_noise() -> None:
     """A denoiser that changes its mind at every step: once a token leaves [MASK] it keeps its
     value to the end, and its returned distribution is the one it was decoded from."""
     d = DiscreteDiffusion(bins=K, steps=T * 4)
     rec = _Recorder(K)
-    x, final = d.sample(rec, batch=64, length=6, reverse="flow", generator=torch.Generator().manual_seed(8))
+    x, final = d.sample(rec, batch=64, length=6, reverse="commit", generator=torch.Generator().manual_seed(8))
     states = torch.stack([*rec.xs, x])  # (steps + 1, B, L): x_T, ..., x_0
     for b, pos in itertools.product(range(64), range(6)):
         trace = states[:, b, pos]
@@ -250,7 +250,7 @@ def test_the_vanilla_posterior_is_normalised_per_token() -> None:
 _DRAWS = {
     "sample_noise": lambda d, g: d.sample_noise((64, 8), g),
     "q_sample": lambda d, g: d.q_sample(torch.zeros(64, 8, dtype=torch.int64), torch.full((64,), 2), g),
-    "flow_step": lambda d, g: d.flow_step(
+    "commit_step": lambda d, g: d.commit_step(
         torch.tensor([[0, 1, K, 3]]).expand(64, -1), torch.tensor([[0, 2, 1, 3]]).expand(64, -1), 0.4, 0.6, g
     ),
     "vanilla_step": lambda d, g: d.vanilla_step(
@@ -318,4 +318,94 @@ def test_a_binary_draw_at_the_ends_of_the_uniform_range_follows_the_likelier_opt
     d = DiscreteDiffusion(bins=K, steps=T)
     monkeypatch.setattr(torch, "rand", lambda shape, generator=None: torch.full(tuple(shape), u))
     p = torch.tensor([0.0, 0.2, 0.45, 0.55, 0.9, 1.0])
-    assert d._bernoulli(p, None, 1.0).tolist() == (p > 0.5).tolist()
+    assert d._bernoulli(p, None).tolist() == (p > 0.5).tolist()
+
+
+def test_the_loss_with_score_clean_counts_every_position() -> None:
+    d = DiscreteDiffusion(bins=4, steps=10)
+    x0 = torch.tensor([[0, 1, 2]])
+    labels = torch.nn.functional.one_hot(x0, 4).float()
+    logits = torch.zeros(1, 3, 4)
+    logits[0, 0, 3] = 50.0  # wrong on the clean token 0: -log softmax = 50 + log(1 + 3 e^-50)
+    xt = torch.tensor([[0, 4, 4]])
+    per_token = torch.tensor([50.0, float(np.log(4.0)), float(np.log(4.0))])
+    want = per_token.mean() * (0.5 + 0.1)
+    assert torch.isclose(d.loss(logits, x0, xt, torch.tensor([5]), labels, score_clean=True), want, rtol=1e-5)
+
+
+def _probs(rows: list[list[list[float]]]) -> torch.Tensor:
+    return torch.tensor(rows, dtype=torch.float32)
+
+
+def test_routing_keeps_the_most_confident_tokens_and_returns_the_rest_to_noise() -> None:
+    """round(L alpha_s) positions take x0_hat, chosen by confidence; the others become [MASK]
+    (pure [MASK] noise), whatever their current state."""
+    d = DiscreteDiffusion(bins=3, steps=10)
+    probs = _probs([[[0.9, 0.05, 0.05], [0.2, 0.5, 0.3], [0.1, 0.1, 0.8], [0.4, 0.35, 0.25]]])
+    x0_hat = probs.argmax(-1)  # [0, 1, 2, 0]; confidences 0.9, 0.5, 0.8, 0.4
+    for a_s, want in [(0.5, [0, 3, 2, 3]), (0.75, [0, 1, 2, 3]), (0.2, [0, 3, 3, 3]), (0.1, [3, 3, 3, 3])]:
+        got = d.route_step(x0_hat, probs, a_s)
+        assert got.tolist() == [want], a_s
+
+
+def test_routing_noise_is_drawn_from_q_noise_and_tau_randomises_the_choice() -> None:
+    d = DiscreteDiffusion(bins=4, steps=10, uniform_mix=0.5)
+    n, length = 4000, 4
+    probs = torch.tensor([0.7, 0.1, 0.1, 0.1])[None, None].expand(n, length, -1).clone()
+    probs[:, 0] = torch.tensor([0.97, 0.01, 0.01, 0.01])  # position 0 is the most confident
+    x0_hat = probs.argmax(-1)
+    g = torch.Generator().manual_seed(0)
+    out = d.route_step(x0_hat, probs, a_s=0.25, generator=g)  # one position keeps x0_hat
+    assert (out[:, 0] == 0).all()
+    rest = out[:, 1:]
+    # the returned positions are fresh q_noise draws: [MASK] half the time, else a uniform bin
+    assert (rest == 4).float().mean().item() == pytest.approx(0.5, abs=0.02)
+    counts = np.bincount(rest[rest != 4].numpy(), minlength=4) / (rest != 4).sum().item()
+    np.testing.assert_allclose(counts, np.full(4, 0.25), atol=0.02)
+    # with tau > 0 the less confident positions are sometimes chosen: a Gumbel race
+    noisy = d.route_step(x0_hat, probs, a_s=0.25, generator=g, tau=5.0)
+    kept0 = (noisy[:, 0] == 0).float().mean().item()
+    assert 0.3 < kept0 < 0.99
+
+
+def _argmax(logits: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    probs = torch.softmax(logits, -1)
+    return probs.argmax(-1), probs
+
+
+def test_routing_revises_a_wrong_early_token_where_commit_keeps_it() -> None:
+    """A denoiser that is confidently wrong about token 0 early (t > T/2) and right, more
+    confidently, later. Routing revises the committed token; commit (the paper's equations
+    under [MASK] noise) keeps the early mistake."""
+    bins, steps, wrong, right = 5, 20, 1, 3
+
+    def denoiser(xt: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        logits = torch.full((*xt.shape, bins), -4.0)
+        logits[..., 0] = 4.0  # every other token: bin 0, moderately sure
+        early = t[:, None] > steps // 2
+        logits[..., 0, :] = -6.0
+        logits[..., 0, wrong] = torch.where(early[:, 0], torch.tensor(8.0), torch.tensor(-6.0))
+        logits[..., 0, right] = torch.where(early[:, 0], torch.tensor(-6.0), torch.tensor(9.0))
+        return logits
+
+    d = DiscreteDiffusion(bins=bins, steps=steps)
+    g = torch.Generator().manual_seed(1)
+    early = d.route_step(*_argmax(denoiser(torch.full((1, 6), bins), torch.tensor([steps]))), a_s=0.2)
+    assert early[0, 0] == wrong  # routing decodes the wrong token first: the most confident one
+    flow, _ = d.sample(denoiser, batch=200, length=6, reverse="flow", generator=g, tau=0.0)
+    commit, _ = d.sample(denoiser, batch=200, length=6, reverse="commit", generator=g)
+    assert (flow[:, 0] == right).all()
+    # commit unmasks a token in the first half of the steps with probability 1/2, and keeps it
+    assert (commit[:, 0] == wrong).float().mean().item() == pytest.approx(0.5, abs=0.12)
+    assert (flow[:, 1:] == 0).all() and (commit[:, 1:] == 0).all()
+
+
+def test_routing_decodes_every_token_once_alpha_reaches_one() -> None:
+    """On the even grid the kept count follows round(L alpha_s): monotone, all at the end."""
+    d = DiscreteDiffusion(bins=K, steps=T * 2)
+    rec = _Recorder(K)
+    x, final = d.sample(rec, batch=8, length=10, reverse="flow", generator=torch.Generator().manual_seed(2), tau=0.0)
+    decoded = [int((xs != K).sum(-1).max()) for xs in rec.xs]
+    assert decoded == [round(10 * (1 - t / (T * 2))) for t in range(T * 2, 0, -1)]
+    assert (x != K).all()
+    torch.testing.assert_close(final, rec.probs[-1])  # every token re-decided at the last step

@@ -8,19 +8,24 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from dicart.frames import model_rotation
 from dicart.model.tokenizer import EULER
+from harness.contract.geometry import make_pose
 
 pytestmark = pytest.mark.sim
 
 
 def test_euler_convention_stays_away_from_gimbal_lock(task_env: Any) -> None:
-    """On the tasks' own camera-frame part rotations, the middle angle keeps a wide margin."""
+    """On the tasks' own part rotations in the model's frame (dicart.frames, the default
+    ``gravity``), the middle angle keeps a wide margin. That frame is the world's (cycled), so the
+    margin holds for any viewpoint."""
     rots = []
     for seed in range(25):
         task_env.reset(seed=seed)
         base = task_env.unwrapped
         _, extrinsics = base.camera_params()
-        gt = base.ground_truth().transformed(extrinsics)
+        frame = make_pose(model_rotation("gravity", extrinsics), np.zeros(3))
+        gt = base.ground_truth().transformed(frame @ extrinsics)
         rots += [p.pose[:3, :3] for p in gt.parts]
         # wider joint states than the task starts with: drawers slide, lids open up to 120 deg
         if gt.category == "laptop":

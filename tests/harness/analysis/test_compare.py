@@ -23,7 +23,7 @@ TIMING = {"estimate_s": 0.1, "policy_s": 0.2, "sim_s": 0.3, "episode_s": 0.6}
 def _run(
     name: str,
     episodes: dict[int, tuple[bool, float | None]],
-    task: str = "OpenDrawer-v1",
+    task: str = "OpenDrawer-v2",
     rot: dict[int, float] | None = None,
 ) -> Run:
     """A run of ``seed -> (success, target translation error or None for no estimate)``; the
@@ -50,7 +50,7 @@ def test_pairs_are_the_seeds_both_runs_hold() -> None:
     assert out["a"] == {"path": "runs/oracle", "estimator": "oracle", "success_rate": 0.75}
     assert out["b"] == {"path": "runs/dummy", "estimator": "dummy", "success_rate": 0.5}
     assert out["success_difference"] == pytest.approx(0.5 - 0.75)  # b - a
-    assert out["task"] == "OpenDrawer-v1"
+    assert out["task"] == "OpenDrawer-v2"
     # McNemar: a alone on seeds 1 and 3, b alone on seed 2
     assert out["mcnemar"]["a_only"] == 2 and out["mcnemar"]["b_only"] == 1
     assert out["mcnemar"]["p_value"] == pytest.approx(1.0)  # 3 discordant pairs, split 2:1
@@ -98,8 +98,8 @@ def test_failed_estimates_are_left_out_of_the_error_differences() -> None:
 
 def test_runs_that_cannot_be_paired() -> None:
     a = _run("a", {0: (True, 0.01)})
-    with pytest.raises(CompareError, match="cannot pair runs of different tasks: OpenDrawer-v1 vs OpenLaptop-v1"):
-        compare_pair(a, _run("b", {0: (True, 0.01)}, task="OpenLaptop-v1"))
+    with pytest.raises(CompareError, match="cannot pair runs of different tasks: OpenDrawer-v2 vs OpenLaptop-v2"):
+        compare_pair(a, _run("b", {0: (True, 0.01)}, task="OpenLaptop-v2"))
     with pytest.raises(CompareError, match="runs/a and runs/b share no seeds"):
         compare_pair(a, _run("b", {1: (True, 0.01), 2: (True, 0.01)}))
 
@@ -139,9 +139,9 @@ def test_compare_runs_and_markdown() -> None:
     md = to_markdown(three)
     assert md.startswith("# apeloop comparison\n") and md.endswith("\n")
     assert (
-        "| OpenDrawer-v1 | oracle | noisy | 3 | 1.000 | 0.667 | -0.333 | 1 | 0 | 1 | +0.0400 | +0.40 |" in md
+        "| OpenDrawer-v2 | oracle | noisy | 3 | 1.000 | 0.667 | -0.333 | 1 | 0 | 1 | +0.0400 | +0.40 |" in md
     )  # differences 0.04, 0.04, 0.06
-    assert "| OpenDrawer-v1 | oracle | dummy | 3 | 1.000 | 0.333 | -0.667 | 2 | 0 | 0.5 | +0.4900 | +4.90 |" in md
+    assert "| OpenDrawer-v2 | oracle | dummy | 3 | 1.000 | 0.333 | -0.667 | 2 | 0 | 0.5 | +0.4900 | +4.90 |" in md
     assert "Rank correlation (Spearman)" in md
     # a comparison without finite pairs prints n/a
     none = compare_runs([a, _run("dead", {0: (False, None), 1: (False, None), 2: (False, None)})])

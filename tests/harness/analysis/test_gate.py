@@ -35,7 +35,7 @@ def _run(
     trans: list[float | None] | None = None,
     rot: list[float | None] | None = None,
     axis: list[float | None] | None = None,
-    task: str = "OpenDrawer-v1",
+    task: str = "OpenDrawer-v2",
     estimator: str = "oracle",
 ) -> Run:
     """A run whose episode i has the target-part errors trans[i], rot[i], axis[i] (None: no estimate)."""
@@ -58,7 +58,7 @@ def _run(
 
 
 def _baseline(success_rate: float = 0.0, **errors: float) -> Baseline:
-    return Baseline("OpenDrawer-v1", "oracle", 10, round(10 * success_rate), success_rate, dict(errors))
+    return Baseline("OpenDrawer-v2", "oracle", 10, round(10 * success_rate), success_rate, dict(errors))
 
 
 def _metrics(violations: list[Violation]) -> list[str]:
@@ -73,13 +73,13 @@ def test_the_committed_baselines_parse() -> None:
     assert files
     for path in files:
         b = Baseline.from_dict(read_json(path), str(path))
-        assert b.task == "OpenDrawer-v1" and 0.0 <= b.success_rate <= 1.0
+        assert b.task == "OpenDrawer-v2" and 0.0 <= b.success_rate <= 1.0
         assert set(b.median_target_errors) == set(GATED_ERRORS)
 
 
 def _valid() -> dict[str, Any]:
     return {
-        "task": "OpenDrawer-v1",
+        "task": "OpenDrawer-v2",
         "estimator": "oracle",
         "episodes": 6,
         "successes": 6,
@@ -94,7 +94,7 @@ def _valid() -> dict[str, Any]:
 
 def test_a_valid_baseline() -> None:
     b = Baseline.from_dict(_valid(), "b.json")
-    assert b == Baseline("OpenDrawer-v1", "oracle", 6, 6, 1.0, _valid()["median_target_errors"])
+    assert b == Baseline("OpenDrawer-v2", "oracle", 6, 6, 1.0, _valid()["median_target_errors"])
     for rate in (0, 0.0, 1, 0.5):
         assert Baseline.from_dict({**_valid(), "success_rate": rate}).success_rate == rate
     assert isinstance(Baseline.from_dict({**_valid(), "success_rate": 1}).success_rate, float)
@@ -274,9 +274,9 @@ def test_a_run_without_estimates_fails_the_error_gate(failed: int) -> None:
 def test_a_baseline_of_another_task_or_estimator_is_refused() -> None:
     run = _run([True] * 3)
     with pytest.raises(GateError, match="baseline is for estimator 'noisy-oracle', the run is 'oracle'"):
-        check(run, Baseline("OpenDrawer-v1", "noisy-oracle", 3, 3, 1.0, {}))
-    with pytest.raises(ValueError, match="baseline is for task 'OpenLaptop-v1', the run is 'OpenDrawer-v1'"):
-        check(run, Baseline("OpenLaptop-v1", "oracle", 3, 3, 1.0, {}))
+        check(run, Baseline("OpenDrawer-v2", "noisy-oracle", 3, 3, 1.0, {}))
+    with pytest.raises(ValueError, match="baseline is for task 'OpenLaptop-v2', the run is 'OpenDrawer-v2'"):
+        check(run, Baseline("OpenLaptop-v2", "oracle", 3, 3, 1.0, {}))
 
 
 # --- writing a baseline, and the command line -------------------------------------------------------
@@ -288,7 +288,7 @@ def test_make_baseline_describes_the_run_and_the_run_passes_it() -> None:
     )
     b = make_baseline(run)
     assert b == {
-        "task": "OpenDrawer-v1",
+        "task": "OpenDrawer-v2",
         "estimator": "oracle",
         "episodes": 4,
         "successes": 3,
@@ -321,7 +321,7 @@ def test_the_check_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     assert main(["check", str(d), "--baseline", str(base), "--write-baseline"]) == 0
     assert json.loads(base.read_text()) == json.loads(json.dumps(make_baseline(run)))
     assert main(["check", str(d), "--baseline", str(base)]) == 0
-    assert "ok: OpenDrawer-v1 / oracle within the baseline's tolerances (3/6 opened)" in capsys.readouterr().out
+    assert "ok: OpenDrawer-v2 / oracle within the baseline's tolerances (3/6 opened)" in capsys.readouterr().out
     better = dict(json.loads(base.read_text()), success_rate=1.0, successes=100, episodes=100)
     better["median_target_errors"] = dict(better["median_target_errors"], translation_error_m=0.01)
     doctored = tmp_path / "doctored.json"

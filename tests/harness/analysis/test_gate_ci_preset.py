@@ -22,7 +22,7 @@ def ci_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     out = {}
     for spec in ("oracle", "noisy-oracle:trans_m=0.03"):
         d = tmp_path_factory.mktemp("ci") / spec.replace(":", "_").replace("=", "_")
-        run_eval(EvalConfig("OpenDrawer-v1", spec, **PRESETS["ci"]), d)
+        run_eval(EvalConfig("OpenDrawer-v2", spec, **PRESETS["ci"]), d)
         out[spec] = d
     return out
 
@@ -30,13 +30,13 @@ def ci_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 def test_gate_passes_the_committed_baselines(ci_runs: dict[str, Path]) -> None:
     for spec, d in ci_runs.items():
         name = spec.replace(":", "_").replace("=", "_")
-        assert main(["check", str(d), "--baseline", str(BASELINES / f"ci-OpenDrawer-v1-{name}.json")]) == 0
+        assert main(["check", str(d), "--baseline", str(BASELINES / f"ci-OpenDrawer-v2-{name}.json")]) == 0
 
 
 def test_gate_fails_doctored_baselines(
     ci_runs: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    base = json.loads((BASELINES / "ci-OpenDrawer-v1-noisy-oracle_trans_m_0.03.json").read_text())
+    base = json.loads((BASELINES / "ci-OpenDrawer-v2-noisy-oracle_trans_m_0.03.json").read_text())
     better = dict(base, success_rate=1.0, successes=100, episodes=100)
     better["median_target_errors"] = dict(base["median_target_errors"], translation_error_m=0.01)
     path = tmp_path / "doctored.json"

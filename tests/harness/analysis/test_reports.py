@@ -22,7 +22,7 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     out = {}
     for spec in ("oracle", "noisy-oracle:trans_m=0.05", "dummy"):
         d = root / spec.replace(":", "_").replace("=", "_")
-        run_eval(EvalConfig("OpenDrawer-v1", spec, episodes=4, seed=2), d, rerun=spec == "oracle")
+        run_eval(EvalConfig("OpenDrawer-v2", spec, episodes=4, seed=2), d, rerun=spec == "oracle")
         out[spec] = d
     return out
 
@@ -55,7 +55,7 @@ def test_compare_pairs_by_seed(runs: dict[str, Path], tmp_path: Path) -> None:
 
 def test_report_and_tolerance_curves(runs: dict[str, Path], tmp_path: Path) -> None:
     sweep = run_sweep(
-        "OpenDrawer-v1",
+        "OpenDrawer-v2",
         tmp_path / "sweep",
         episodes=2,
         seed=2,
@@ -77,7 +77,7 @@ def test_report_and_tolerance_curves(runs: dict[str, Path], tmp_path: Path) -> N
         "predicted",
     ):
         assert heading in text
-    for png in ("success.png", "failures.png", "errors_OpenDrawer-v1.png", "tolerance_OpenDrawer-v1.png"):
+    for png in ("success.png", "failures.png", "errors_OpenDrawer-v2.png", "tolerance_OpenDrawer-v2.png"):
         assert (out / png).stat().st_size > 1000
 
 

@@ -27,9 +27,9 @@ def _spec(**changes: object) -> CategorySpec:
 
 def test_builtin_categories() -> None:
     assert DRAWER.root == "body" and DRAWER.children == ("drawer_0", "drawer_1", "drawer_2")
-    assert DRAWER.joint_type == "prismatic" and DRAWER.task_id == "OpenDrawer-v1"
+    assert DRAWER.joint_type == "prismatic" and DRAWER.task_id == "OpenDrawer-v2"
     assert LAPTOP.root == "base" and LAPTOP.children == ("lid",)
-    assert LAPTOP.joint_type == "revolute" and LAPTOP.task_id == "OpenLaptop-v1"
+    assert LAPTOP.joint_type == "revolute" and LAPTOP.task_id == "OpenLaptop-v2"
     assert LAPTOP.joint_limits == pytest.approx((0.0, math.radians(150.0)))
     assert LAPTOP.success_amount == pytest.approx(math.radians(110.0))
     for spec in (DRAWER, LAPTOP):

@@ -262,7 +262,7 @@ def test_two_packages_claiming_one_name_is_an_error(monkeypatch: pytest.MonkeyPa
 
 def test_the_project_registries_come_from_its_entry_points() -> None:
     assert {"oracle", "noisy-oracle", "dummy", "dicart"} <= set(ESTIMATORS.names())
-    assert {"OpenDrawer-v1", "OpenLaptop-v1"} <= set(TASKS.names())
+    assert {"OpenDrawer-v2", "OpenLaptop-v2"} <= set(TASKS.names())
     from harness.contract.categories import DRAWER, LAPTOP
 
     assert CATEGORIES.get("drawer") is DRAWER and CATEGORIES.get("laptop") is LAPTOP

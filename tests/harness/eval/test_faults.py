@@ -21,7 +21,7 @@ from harness.eval.records import scan_records
 
 pytestmark = pytest.mark.sim
 
-TASK = "OpenLaptop-v1"
+TASK = "OpenLaptop-v2"
 
 
 def _args(out: Path, episodes: int, *extra: str) -> list[str]:

@@ -385,7 +385,7 @@ def test_episodes_record_timeouts_and_crashes_and_go_on() -> None:
     from harness.eval.episode import run_episode
 
     task = _FakeTask()
-    config = EvalConfig("OpenDrawer-v1", "test-echo")
+    config = EvalConfig("OpenDrawer-v2", "test-echo")
     with IsolatedEstimator(f"{HERE}:EchoEstimator", timeout=1.0) as est:
         for target, failure, error in [
             ("hang", "estimator_timeout", "EstimatorTimeout: estimate took longer than the 1 s estimator timeout"),

@@ -235,7 +235,7 @@ def _summary(records: list[EpisodeRecord], seeds: list[int] | None = None) -> Ru
     provenance: dict[str, Any] = {"schema_version": SCHEMA_VERSION}
     if seeds is not None:
         provenance["seeds"] = seeds
-    return summarize_run(records, EvalConfig("OpenDrawer-v1", "oracle"), provenance)
+    return summarize_run(records, EvalConfig("OpenDrawer-v2", "oracle"), provenance)
 
 
 def test_run_summary_round_trips_through_json() -> None:
@@ -308,7 +308,7 @@ def test_run_medians_count_failed_estimates() -> None:
         _record(3, False, None, gt),
     ]
     run = Run(Path("x"), _summary(records), records)
-    assert run.label == "OpenDrawer-v1 / oracle"
+    assert run.label == "OpenDrawer-v2 / oracle"
     assert run.target_errors("translation_error_m") == [0.01, math.inf, 0.03, math.inf]
     assert run.median_target_error("translation_error_m") == math.inf  # (0.03 + inf) / 2
     three = Run(Path("x"), _summary(records[:3]), records[:3])
@@ -374,7 +374,7 @@ def test_load_run_tells_what_it_dropped(tmp_path: Path) -> None:
 
     rec = EpisodeRecord(5, True, None, None, TIMING).to_dict()
     summary = {
-        "task": "OpenDrawer-v1", "estimator": "oracle", "episodes": 1, "successes": 1, "success_rate": 1.0,
+        "task": "OpenDrawer-v2", "estimator": "oracle", "episodes": 1, "successes": 1, "success_rate": 1.0,
         "success_ci95": [0.2, 1.0], "failures": {}, "estimator_failures": 0, "metrics": {"all_parts_5deg_5cm": 1.0},
         "per_part": {}, "per_joint": {}, "timing": {}, "provenance": {"seeds": [5]},
     }  # fmt: skip

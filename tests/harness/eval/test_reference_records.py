@@ -52,7 +52,7 @@ def _diff(a: Any, b: Any, path: str, out: list[str], rel: float = 0.0, abs_: flo
         out.append(f"{path}: {a!r} != {b!r}")
 
 
-@pytest.mark.parametrize("task", ["OpenDrawer-v1", "OpenLaptop-v1"])
+@pytest.mark.parametrize("task", ["OpenDrawer-v2", "OpenLaptop-v2"])
 def test_seeded_episodes_reproduce_the_reference(task: str) -> None:
     rows = _reference()[task]
     assert len(rows) == 9

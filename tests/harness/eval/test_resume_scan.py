@@ -163,7 +163,7 @@ def test_resume_is_by_seed_not_by_count(tmp_path: Path, fake_episodes: list[list
     prefix = _line(3) + _line(0) + _line(0, True, "second copy")
     path.write_bytes(prefix + _line(5)[:30])
     notes: list[str] = []
-    config = EvalConfig("OpenDrawer-v1", "oracle", episodes=6, seed=0)
+    config = EvalConfig("OpenDrawer-v2", "oracle", episodes=6, seed=0)
     wanted = episode_seeds(0, 6)
     summary = runner.run_eval(config, out, on_note=notes.append)
     todo = [s for s in wanted if s not in (3, 0)]
@@ -181,7 +181,7 @@ def test_resume_is_by_seed_not_by_count(tmp_path: Path, fake_episodes: list[list
     again = runner.run_eval(config, out)
     assert fake_episodes == [[]] and path.read_bytes() == data and again.episodes == 6
     # a larger run into the same directory adds only the new seeds
-    runner.run_eval(EvalConfig("OpenDrawer-v1", "oracle", episodes=8, seed=0), out)
+    runner.run_eval(EvalConfig("OpenDrawer-v2", "oracle", episodes=8, seed=0), out)
     assert fake_episodes[-1] == episode_seeds(0, 8)[6:]
     assert sorted(_seeds(scan_records(path))) == episode_seeds(0, 8)
 
@@ -191,6 +191,6 @@ def test_resume_counts_only_the_runs_seeds(tmp_path: Path, fake_episodes: list[l
     out = tmp_path / "run"
     out.mkdir()
     (out / "episodes.jsonl").write_bytes(_line(100) + _line(1) + _line(200))
-    summary = runner.run_eval(EvalConfig("OpenDrawer-v1", "oracle", episodes=3, seed=0), out)
+    summary = runner.run_eval(EvalConfig("OpenDrawer-v2", "oracle", episodes=3, seed=0), out)
     assert fake_episodes == [[0, 2]]
     assert summary.episodes == 3 and summary.successes == 2

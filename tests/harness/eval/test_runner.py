@@ -52,7 +52,7 @@ def _test_estimators() -> Iterator[None]:
 
 @pytest.fixture(scope="module")
 def drawer_env() -> Any:
-    env = make_task_env(EvalConfig("OpenDrawer-v1", "oracle"))
+    env = make_task_env(EvalConfig("OpenDrawer-v2", "oracle"))
     yield env
     env.close()
 
@@ -62,7 +62,7 @@ def _strip(record: EpisodeRecord) -> dict[str, Any]:
 
 
 def test_a_seeded_episode_reproduces_its_record(drawer_env: Any) -> None:
-    config = EvalConfig("OpenDrawer-v1", "oracle")
+    config = EvalConfig("OpenDrawer-v2", "oracle")
     policy = make_policy("grasp-pull")
     a = run_episode(drawer_env, make_estimator("oracle"), policy, 5, config)
     run_episode(drawer_env, make_estimator("oracle"), policy, 6, config)
@@ -75,7 +75,7 @@ def test_a_seeded_episode_reproduces_its_record(drawer_env: Any) -> None:
 @pytest.mark.parametrize("spec, fragment", [("test-raising", "model exploded"), ("test-nans", "NaN")])
 def test_estimator_failures_are_recorded_not_fatal(drawer_env: Any, spec: str, fragment: str) -> None:
     record = run_episode(
-        drawer_env, make_estimator(spec), make_policy("grasp-pull"), 3, EvalConfig("OpenDrawer-v1", spec)
+        drawer_env, make_estimator(spec), make_policy("grasp-pull"), 3, EvalConfig("OpenDrawer-v2", spec)
     )
     assert record.failure == "estimator_failure" and not record.success
     assert record.error is not None and fragment in record.error
@@ -84,7 +84,7 @@ def test_estimator_failures_are_recorded_not_fatal(drawer_env: Any, spec: str, f
 def test_non_privileged_estimators_never_see_ground_truth(drawer_env: Any) -> None:
     Spy.received = False
     record = run_episode(
-        drawer_env, make_estimator("test-spy"), make_policy("grasp-pull"), 4, EvalConfig("OpenDrawer-v1", "test-spy")
+        drawer_env, make_estimator("test-spy"), make_policy("grasp-pull"), 4, EvalConfig("OpenDrawer-v2", "test-spy")
     )
     assert not Spy.received
     assert not record.success
@@ -92,12 +92,12 @@ def test_non_privileged_estimators_never_see_ground_truth(drawer_env: Any) -> No
 
 def test_resume_skips_recorded_episodes_and_drops_a_torn_line(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    run_eval(EvalConfig("OpenLaptop-v1", "oracle", episodes=2, seed=1), out)
+    run_eval(EvalConfig("OpenLaptop-v2", "oracle", episodes=2, seed=1), out)
     lines = (out / "episodes.jsonl").read_text().splitlines()
     assert [json.loads(x)["seed"] for x in lines] == episode_seeds(1, 2)
     with (out / "episodes.jsonl").open("a") as fh:
         fh.write('{"seed": 12, "succ')  # a run killed mid-write
-    summary = run_eval(EvalConfig("OpenLaptop-v1", "oracle", episodes=3, seed=1), out)
+    summary = run_eval(EvalConfig("OpenLaptop-v2", "oracle", episodes=3, seed=1), out)
     seeds = [json.loads(x)["seed"] for x in (out / "episodes.jsonl").read_text().splitlines()]
     assert seeds == episode_seeds(1, 3)
     assert summary.episodes == 3 and summary.success_ci95[0] <= summary.success_rate <= summary.success_ci95[1]
@@ -105,17 +105,32 @@ def test_resume_skips_recorded_episodes_and_drops_a_torn_line(tmp_path: Path) ->
     for key in ("rotation_error_deg", "translation_error_m", "axis_angle_error_deg", "axis_distance_error_m"):
         assert summary.metrics[key].n + summary.metrics[key].failed > 0
     with pytest.raises(RunError, match="another run"):
-        run_eval(EvalConfig("OpenDrawer-v1", "oracle", episodes=1, seed=1), out)
+        run_eval(EvalConfig("OpenDrawer-v2", "oracle", episodes=1, seed=1), out)
 
 
 def test_bad_run_inputs_fail_clearly(tmp_path: Path) -> None:
-    with pytest.raises(RunError, match="did you mean 'OpenDrawer-v1'"):
+    with pytest.raises(RunError, match="did you mean 'OpenDrawer-v2'"):
         EvalConfig("OpenDrawr-v1", "oracle")
     blocker = tmp_path / "file"
     blocker.write_text("")
     with pytest.raises(RunError, match="cannot write"):
-        run_eval(EvalConfig("OpenDrawer-v1", "oracle", episodes=1), blocker / "sub")
+        run_eval(EvalConfig("OpenDrawer-v2", "oracle", episodes=1), blocker / "sub")
     assert episode_seeds(0, 5) == episode_seeds(0, 8)[:5]  # prefix-stable: a longer run extends a shorter one
+    with pytest.raises(RunError, match="unknown viewpoint 'above'; choose one of \\['rig', 'wide'\\]"):
+        EvalConfig("OpenDrawer-v2", "oracle", viewpoint="above")
+
+
+def test_the_wide_viewpoint_reaches_the_task(tmp_path: Path) -> None:
+    env = make_task_env(EvalConfig("OpenLaptop-v2", "oracle", viewpoint="wide"))
+    try:
+        assert env.unwrapped.viewpoint == "wide"
+    finally:
+        env.close()
+    env = make_task_env(EvalConfig("OpenLaptop-v2", "oracle"))
+    try:
+        assert env.unwrapped.viewpoint == "rig"
+    finally:
+        env.close()
 
 
 def test_a_killed_run_resumes_without_losing_or_duplicating(tmp_path: Path) -> None:
@@ -132,7 +147,7 @@ def test_a_killed_run_resumes_without_losing_or_duplicating(tmp_path: Path) -> N
         "harness.cli",
         "eval",
         "--task",
-        "OpenLaptop-v1",
+        "OpenLaptop-v2",
         "--estimator",
         "oracle",
         "--episodes",
@@ -177,7 +192,7 @@ def test_empty_or_nan_depth_is_a_recorded_bad_observation(
 
     monkeypatch.setattr(type(base), "capture", broken)
     record = run_episode(
-        drawer_env, make_estimator("oracle"), make_policy("grasp-pull"), 8, EvalConfig("OpenDrawer-v1", "oracle")
+        drawer_env, make_estimator("oracle"), make_policy("grasp-pull"), 8, EvalConfig("OpenDrawer-v2", "oracle")
     )
     assert record.failure == "bad_observation" and record.error is not None and fragment in record.error
     assert not record.success
@@ -185,13 +200,13 @@ def test_empty_or_nan_depth_is_a_recorded_bad_observation(
 
 def test_a_run_refuses_to_resume_with_an_estimator_that_resolves_differently(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    config = EvalConfig("OpenLaptop-v1", "oracle", episodes=1, seed=3)
+    config = EvalConfig("OpenLaptop-v2", "oracle", episodes=1, seed=3)
     run_eval(config, out)
     stored = json.loads((out / "estimator.json").read_text())
     (out / "estimator.json").write_text(json.dumps(stored | {"checkpoint_sha256": "drawer.pt=0123"}))  # retrained
     before = (out / "episodes.jsonl").read_text()
     with pytest.raises(RunError, match=r"another estimator.*checkpoint_sha256"):
-        run_eval(EvalConfig("OpenLaptop-v1", "oracle", episodes=2, seed=3), out)
+        run_eval(EvalConfig("OpenLaptop-v2", "oracle", episodes=2, seed=3), out)
     assert (out / "episodes.jsonl").read_text() == before
     (out / "estimator.json").write_text(json.dumps(stored))
-    assert run_eval(EvalConfig("OpenLaptop-v1", "oracle", episodes=2, seed=3), out).episodes == 2
+    assert run_eval(EvalConfig("OpenLaptop-v2", "oracle", episodes=2, seed=3), out).episodes == 2

@@ -19,7 +19,7 @@ from harness.metrics import ArticulationErrors, JointErrors, PartErrors, wilson_
 pytestmark = pytest.mark.unit
 
 INF = math.inf
-CONFIG = EvalConfig("OpenDrawer-v1", "noisy-oracle:trans_m=0.01", episodes=6)
+CONFIG = EvalConfig("OpenDrawer-v2", "noisy-oracle:trans_m=0.01", episodes=6)
 
 
 def _gt() -> ArticulationEstimate:
@@ -108,7 +108,7 @@ def _same(got: MetricSummary, want: MetricSummary) -> None:
 
 def test_success_counts_and_failure_classes() -> None:
     s = summarize_run(_run(), CONFIG, {"seeds": [10, 11, 12, 13, 14, 15]})
-    assert (s.task, s.estimator) == ("OpenDrawer-v1", "noisy-oracle:trans_m=0.01")
+    assert (s.task, s.estimator) == ("OpenDrawer-v2", "noisy-oracle:trans_m=0.01")
     assert s.episodes == 6 and s.successes == 3 and s.success_rate == 0.5
     assert s.success_ci95 == wilson_interval(3, 6)
     assert s.failures == {"worker_crashed": 1, "missed_handle": 1, "estimator_failure": 1}

@@ -36,7 +36,7 @@ def _cannot_start(config: EvalConfig, conn: Connection, rerun_dir: Path | None) 
     conn.send(("fatal", "Traceback (most recent call last):\n  ...\nFileNotFoundError: no such checkpoint\n"))
 
 
-CONFIG = EvalConfig("OpenDrawer-v1", "oracle")
+CONFIG = EvalConfig("OpenDrawer-v2", "oracle")
 
 
 def test_every_seed_gets_one_record_and_faults_are_classified() -> None:

@@ -1,0 +1,118 @@
+"""``apeloop asset import DIR`` and ``apeloop asset check DIR``: bring a PartNet-Mobility
+object into the tasks (:mod:`tasks.assets.partnet`) and check it as the task would load it.
+
+Registered by :func:`tasks.cli.register`; importing this module loads no simulator (the check
+imports the task's module when it runs).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tasks.assets.partnet import read_semantics
+from tasks.assets.urdf import MAPPING_FILE, UrdfAsset
+from tasks.errors import TaskError
+
+
+def describe(asset: UrdfAsset, directory: str | Path) -> list[str]:
+    """One line per part (link, label, size after scale, placement), then the kept-closed links.
+
+    Sizes are the amodal box's (x, y, z), metres at the lowest and highest scale; placement is
+    the part's centre in the root part's frame with every joint closed.
+    """
+    labels = read_semantics(Path(directory) / "semantics.txt")
+
+    def label(link: str) -> str:
+        return " ".join(labels.get(link, ("-", "-")))
+
+    lo, hi = asset.scale_range or (asset.scale, asset.scale)
+    scales = sorted({lo, hi})
+    drawn = f"{lo:.4g}-{hi:.4g}, drawn per episode" if lo != hi else f"{lo:.4g}"
+    root = asset.part_names[0]
+    lines = [f"{asset.instance_id}: a {asset.category}, scale {drawn}"]
+    for part in asset.part_names:
+        link = asset.part_links[part]
+        size = " to ".join("x".join(f"{2 * v * s / asset.scale:.3f}" for v in asset.extents[part]) for s in scales)
+        line = f"  {part:<9} {link:<8} {label(link):<26} {size} m"
+        if part == root:
+            lines.append(line + "  (root, stands on the table)")
+            continue
+        at = asset.closed_poses[part][:3, 3] * (lo / asset.scale)
+        line += "  centre at (" + ", ".join(f"{v:+.3f}" for v in at) + f") m in {root}'s frame when closed"
+        kind, travel = asset.joint_types[part], asset.travel(part, lo)
+        amount = f"{np.rad2deg(travel):.0f} deg" if kind == "revolute" else f"{travel:.3f} m"
+        line += f"; {kind} {asset.child_joints[part]!r} opens {amount}"
+        dyn = asset.joint_dynamics.get(part)
+        line += f", friction {dyn.friction:g}, damping {dyn.damping:g}" if dyn else ", no friction or damping"
+        if part in asset.handles:
+            h = asset.handles[part]
+            line += f"; handle {h.length * lo / asset.scale:.3f} m long, facing {h.normal.round(2).tolist()}"
+        else:
+            line += "; no handle"
+        lines.append(line)
+    if asset.kept_closed:
+        lines.append("  kept closed: " + ", ".join(f"{link} ({label(link)})" for link in asset.kept_closed))
+    return lines
+
+
+def _check(directory: str, category: str) -> int:
+    """Load the asset as its category's task would; print the verdict; 0 if it accepts it."""
+    from harness.contract import CATEGORIES, TASKS
+
+    task_id = CATEGORIES.get(category).task_id
+    try:
+        TASKS.get(task_id).check_asset(directory)
+    except TaskError as exc:
+        print(f"{task_id} refuses it: {exc}")
+        return 1
+    print(f"{task_id} accepts it: apeloop eval --task {task_id} --asset {directory} --estimator oracle --out runs/x")
+    return 0
+
+
+def _cmd_import(args: argparse.Namespace) -> int:
+    from tasks.assets.partnet import import_asset
+    from tasks.assets.urdf import load_urdf_asset
+
+    path, _, warnings = import_asset(args.dir, args.category, args.out, args.force)
+    print(f"wrote {path}")
+    asset = load_urdf_asset(args.dir, path)
+    print("\n".join(describe(asset, args.dir)))
+    for w in warnings:
+        print(f"warning: {w}")
+    if path.resolve() != (Path(args.dir) / MAPPING_FILE).resolve():
+        print(f"the tasks read {Path(args.dir) / MAPPING_FILE}: copy {path} there to use it")
+        return 0
+    return _check(args.dir, asset.category)
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    from tasks.assets.urdf import load_urdf_asset
+
+    asset = load_urdf_asset(args.dir)
+    print("\n".join(describe(asset, args.dir)))
+    return _check(args.dir, asset.category)
+
+
+def register(subparsers: Any) -> None:
+    """Add ``asset import`` and ``asset check`` to an ``argparse`` subparsers action."""
+    p = subparsers.add_parser("asset", help="import a PartNet-Mobility object (writes apeloop.json), or check one")
+    sub = p.add_subparsers(dest="asset_command", required=True)
+    q = sub.add_parser(
+        "import",
+        help="infer apeloop.json for a PartNet-Mobility directory as the dataset ships it",
+        description="Infer the mapping (parts, upright frame, scale range, hinge dynamics, handles) of a "
+        "PartNet-Mobility object, write it, print each part and check it as the task would load it "
+        "(exit status 1 when the task refuses it; the mapping is written all the same).",
+    )
+    q.add_argument("dir", help="the object's directory (mobility.urdf, semantics.txt, mobility_v2.json, meta.json)")
+    q.add_argument("--category", default=None, help="laptop or drawer (default: from meta.json's model_cat)")
+    q.add_argument("--out", default=None, help=f"where to write the mapping (default DIR/{MAPPING_FILE})")
+    q.add_argument("--force", action="store_true", help="overwrite an existing mapping")
+    q.set_defaults(func=_cmd_import)
+    q = sub.add_parser("check", help="load DIR/apeloop.json as the task would and print its parts")
+    q.add_argument("dir")
+    q.set_defaults(func=_cmd_check)

@@ -1,0 +1,77 @@
+"""Whether a user asset (:mod:`tasks.assets.urdf`) can run in its category's task, checked
+before any episode: the category and parts the contract names, and joint ranges that reach
+the task's success amount at the asset's smallest scale. Every refusal names the fix."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from harness.contract.categories import CategorySpec
+from tasks.assets.urdf import UrdfAsset
+from tasks.assets.urdf_tree import UrdfError
+
+
+def check_fit(asset: UrdfAsset, category: CategorySpec, success_amount: float | None, where: object) -> UrdfAsset:
+    """Refuse an asset (``where`` names it) that cannot run in ``category``'s task: of another
+    category, with other parts than the category's, or with a part that opens less than
+    ``success_amount`` (m or rad; default the category's) even at its smallest scale.
+
+    Returns:
+        ``asset``.
+
+    Raises:
+        UrdfError: the one-line reason, naming the fix (:func:`fit_problem`).
+    """
+    amount = category.success_amount if success_amount is None else success_amount
+    problem = fit_problem(asset, category, amount, where)
+    if problem is not None:
+        raise UrdfError(problem)
+    return asset
+
+
+def fit_problem(asset: UrdfAsset, category: CategorySpec, success_amount: float, where: object) -> str | None:
+    """Why ``asset`` cannot run in ``category``'s task (see :func:`check_fit`); None if it can."""
+    if asset.category != category.name:
+        return (
+            f"{where}: the asset is a {asset.category!r} ('category' of its mapping file); "
+            f"{category.task_id} needs a {category.name!r}"
+        )
+    if asset.part_names == category.parts:
+        return reach_problem(asset, success_amount, category.task_id)
+    message = f"{where}: {category.task_id} needs the parts {', '.join(category.parts)}; the mapping names {', '.join(asset.part_names)}"
+    if len(asset.part_names) != len(category.parts):
+        message += (
+            f" ({len(asset.part_names) - 1} movable part(s), where the {category.name} category has exactly "
+            f"{len(category.children)}: this object cannot run in {category.task_id} until the category allows "
+            "another number)"
+        )
+    return message
+
+
+def reach_problem(asset: UrdfAsset, success_amount: float, task_id: str) -> str | None:
+    """Why ``asset`` can never succeed in ``task_id`` (a child opens less than ``success_amount``,
+    m or rad, even at its smallest scale), naming the fix; None when every child can."""
+    scale = asset.scale_range[0] if asset.scale_range else asset.scale
+    for part in asset.part_names[1:]:
+        link, joint = asset.part_links[part], asset.child_joints[part]
+        lo, hi = asset.joint_limits[part]
+        travel = asset.travel(part, scale)
+        if travel >= success_amount - 1e-9:
+            continue
+        if asset.joint_types[part] == "revolute":
+            deg, need = np.rad2deg(travel), np.rad2deg(success_amount)
+            return (
+                f"{asset.urdf}: part {part!r} (link {link!r}) turns only {deg:.1f} degrees (joint {joint!r}, "
+                f"limits [{lo:.3f}, {hi:.3f}] rad), short of the {need:.1f} degrees {task_id} counts as success: "
+                f"make the task with success_angle_deg <= {np.floor(deg):.0f} (gym.make({task_id!r}, asset=..., "
+                f"success_angle_deg=...)), or raise the joint's upper limit in mobility.urdf if the real hinge "
+                "opens that far"
+            )
+        need_scale = success_amount / (hi - lo) if hi > lo else float("inf")
+        return (
+            f"{asset.urdf}: part {part!r} (link {link!r}) slides only {travel:.3f} m at scale {scale:.4g} (joint "
+            f"{joint!r}, limits [{lo:.3f}, {hi:.3f}] before scale), short of the {success_amount:.3f} m {task_id} "
+            f'counts as success: set "scale" in the mapping to at least {need_scale:.4g}, or make the task with '
+            "a smaller success_distance"
+        )
+    return None

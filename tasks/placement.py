@@ -1,0 +1,35 @@
+"""Seeds and placements shared by the tasks: the generator of each use of an episode seed, the
+instance an episode draws, and a box standing on the table."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from harness.contract.geometry import FloatArray, make_pose, rot_z
+from tasks.assets.splits import SPLIT_SIZE
+
+
+def seeded_rng(seed: int, stream: int) -> np.random.Generator:
+    """The generator of one use (``stream``) of an episode seed."""
+    return np.random.default_rng([seed, stream])
+
+
+def episode_instance(seed: int, split: str) -> int:
+    """Index of the procedural instance that episode ``seed`` draws from ``split``."""
+    return int(seeded_rng(seed, 0).integers(SPLIT_SIZE[split]))
+
+
+def table_pose(x: float, y: float, yaw: float, half_height: float) -> FloatArray:
+    """(4, 4) pose of a box centre whose box (``half_height`` tall) stands on the table."""
+    return make_pose(rot_z(yaw), [x, y, half_height])
+
+
+def beyond_limits(states: np.ndarray, limits: np.ndarray, share: float = 0.05, at_least: float = 0.01) -> bool:
+    """Whether joint ``states`` (J,) left their ``limits`` (J, 2) by more than ``share`` of the
+    range (or ``at_least``, m or rad), or are not finite: the mark of a physics blow-up (the
+    solver holds a joint within a hair of its limits)."""
+    states, limits = np.asarray(states, dtype=np.float64), np.asarray(limits, dtype=np.float64)
+    if not np.all(np.isfinite(states)):
+        return True
+    tol = np.maximum(share * (limits[:, 1] - limits[:, 0]), at_least)
+    return bool(np.any(states < limits[:, 0] - tol) or np.any(states > limits[:, 1] + tol))

@@ -1,0 +1,122 @@
+"""Imported PartNet-Mobility objects in the tasks: the synthetic ones of partnet_fixture, and
+the dataset's dev objects in ../shared/assets/partnet-mobility (skipped when absent)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from harness.contract import DRAWER, LAPTOP, ArticulationEstimate
+from harness.contract.geometry import invert_pose
+from tasks.assets.partnet import SIZES, import_asset
+from tasks.assets.urdf import UrdfError, load_urdf_asset
+from tasks.open_drawer import OpenDrawerEnv
+from tests.tasks.assets.partnet_fixture import DEV_ASSETS, dev_objects, link_copy, write_laptop
+
+pytestmark = [pytest.mark.sim, pytest.mark.filterwarnings("ignore")]
+LAPTOPS, CABINETS = dev_objects("Laptop"), dev_objects("StorageFurniture")
+needs_dev = pytest.mark.skipif(not DEV_ASSETS.is_dir(), reason=f"no dev objects in {DEV_ASSETS}")
+
+
+@pytest.fixture(autouse=True)
+def _cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("APELOOP_CACHE", str(tmp_path / "cache"))
+
+
+def _hinge(gt: ArticulationEstimate) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(base extents, hinge axis, hinge pivot) in the base's frame."""
+    base = gt.parts[0]
+    joint = gt.joints[0]
+    return base.extents, base.pose[:3, :3].T @ joint.axis, (invert_pose(base.pose) @ np.r_[joint.pivot, 1])[:3]
+
+
+def _check_laptop(env: Any, seed: int) -> None:
+    env.reset(seed=seed)
+    task = env.unwrapped
+    gt = task.ground_truth()
+    extents, axis, pivot = _hinge(gt)
+    assert int(np.argmin(extents)) == 2, extents  # upright: the base is thinnest along z
+    assert gt.parts[0].pose[2, 3] == pytest.approx(extents[2], abs=1e-4)  # on the table
+    np.testing.assert_allclose(gt.parts[0].pose[:3, 2], [0, 0, 1], atol=1e-4)
+    # The procedural laptops' conventions: hinge axis -y, along the back (-x) top edge.
+    np.testing.assert_allclose(axis, [0, -1, 0], atol=1e-3)
+    assert pivot[0] < -0.8 * extents[0] and pivot[2] > -extents[2]
+    lo, hi = SIZES["laptop"][2]
+    assert lo - 1e-6 <= 2 * extents[1] <= hi + 1e-6
+    i = task._joint_index["lid"]
+    start = task.joint_states()[i]
+    assert np.deg2rad(30) <= start <= np.deg2rad(70)
+    for _ in range(10):
+        env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+    assert abs(task.joint_states()[i] - start) < np.deg2rad(1.0)  # the hinge holds the lid
+
+
+def _imported(source: Path, tmp_path: Path) -> str:
+    d = link_copy(source, tmp_path / source.name)
+    import_asset(d)
+    return str(d)
+
+
+def test_a_procedural_laptop_has_the_conventions_checked_here() -> None:
+    env = gym.make(LAPTOP.task_id, obs_mode="none", control_mode="pd_joint_delta_pos")
+    env.reset(seed=0)
+    task: Any = env.unwrapped
+    _, axis, pivot = _hinge(task.ground_truth())
+    np.testing.assert_allclose(axis, [0, -1, 0], atol=1e-6)
+    assert pivot[0] < 0
+    env.close()
+
+
+def test_a_synthetic_partnet_laptop_stands_upright_in_the_task(tmp_path: Path) -> None:
+    d = write_laptop(tmp_path / "lap")
+    import_asset(d)
+    env = gym.make(LAPTOP.task_id, obs_mode="none", control_mode="pd_joint_delta_pos", asset=str(d))
+    scales = set()
+    for seed in (0, 1):
+        _check_laptop(env, seed)
+        task: Any = env.unwrapped
+        scales.add(task.asset.scale)
+    assert len(scales) == 2  # drawn per episode
+    env.close()
+
+
+@needs_dev
+@pytest.mark.parametrize("source", LAPTOPS, ids=[p.name for p in LAPTOPS])
+def test_dev_laptops_stand_upright_and_hold_their_lid(source: Path, tmp_path: Path) -> None:
+    env = gym.make(
+        LAPTOP.task_id, obs_mode="none", control_mode="pd_joint_delta_pos", asset=_imported(source, tmp_path)
+    )
+    for seed in (0, 3):
+        _check_laptop(env, seed)
+    task: Any = env.unwrapped
+    _, labels = task.observe_labelled(rng=np.random.default_rng(0))
+    assert set(np.unique(labels).tolist()) == {0, 1}  # both parts in view
+    env.close()
+
+
+@needs_dev
+@pytest.mark.parametrize("source", CABINETS, ids=[p.name for p in CABINETS])
+def test_dev_cabinets_import_with_their_drawers_along_the_body_x(source: Path, tmp_path: Path) -> None:
+    d = _imported(source, tmp_path)
+    with pytest.raises(UrdfError, match=r"the drawer category has exactly 3"):
+        OpenDrawerEnv.check_asset(d)
+    # The task refuses it by path; built from the asset itself it shows the frames.
+    asset = load_urdf_asset(d)
+    assert asset.kept_closed and all(p.startswith("drawer_") for p in asset.part_names[1:])
+    env = gym.make(DRAWER.task_id, obs_mode="none", asset=asset)
+    env.reset(seed=0)
+    task: Any = env.unwrapped
+    gt = task.ground_truth()
+    body = gt.parts[0]
+    assert body.pose[2, 3] == pytest.approx(body.extents[2], abs=1e-4)
+    lo, hi = SIZES["drawer"][2]
+    assert lo - 1e-6 <= 2 * body.extents[2] <= hi + 1e-6
+    for part, joint in zip(gt.parts[1:], gt.joints, strict=True):
+        np.testing.assert_allclose(body.pose[:3, :3].T @ joint.axis, [1, 0, 0], atol=1e-3)
+        np.testing.assert_allclose(body.pose[:3, :3].T @ part.pose[:3, :3], np.eye(3), atol=1e-3)
+        assert joint.limits[1] >= DRAWER.success_amount
+    env.close()
