@@ -182,7 +182,10 @@ def _add_core_commands(sub: argparse._SubParsersAction) -> None:
         help="camera: rig (fixed to the robot's table, default) or wide (around the object, for estimator benchmarks)",
     )
     p.add_argument(
-        "--asset", default=None, help="evaluate on your own URDF directory (PartNet-Mobility layout + apeloop.json)"
+        "--asset",
+        default=None,
+        help="evaluate on your own URDF directory (PartNet-Mobility layout + apeloop.json), or on a directory of "
+        "them (each episode draws one object from its seed; the report breaks results down per object)",
     )
     p.add_argument("--out", required=True)
     p.add_argument("--quiet", action="store_true", help="no progress bar")

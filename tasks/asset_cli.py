@@ -1,5 +1,6 @@
 """``apeloop asset import DIR`` and ``apeloop asset check DIR``: bring a PartNet-Mobility
-object into the tasks (:mod:`tasks.assets.partnet`) and check it as the task would load it.
+object into the tasks (:mod:`tasks.assets.partnet`) and check it (or every object of a
+collection, :mod:`tasks.assets.collection`) as the task would load it.
 
 Registered by :func:`tasks.cli.register`; importing this module loads no simulator (the check
 imports the task's module when it runs).
@@ -90,11 +91,26 @@ def _cmd_import(args: argparse.Namespace) -> int:
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
+    from tasks.assets.collection import collection_members, is_collection
     from tasks.assets.urdf import load_urdf_asset
 
-    asset = load_urdf_asset(args.dir)
-    print("\n".join(describe(asset, args.dir)))
-    return _check(args.dir, asset.category)
+    if not is_collection(args.dir):
+        asset = load_urdf_asset(args.dir)
+        print("\n".join(describe(asset, args.dir)))
+        return _check(args.dir, asset.category)
+    categories = []
+    for d in collection_members(args.dir):  # an empty collection, or objects without a mapping: exit 2
+        try:
+            asset = load_urdf_asset(d)
+        except TaskError as exc:  # described with the others; the task's verdict below names it again
+            print(" ".join(str(exc).split()))
+            continue
+        print("\n".join(describe(asset, d)))
+        categories.append(asset.category)
+    if not categories:
+        print(f"no object of the collection {args.dir} loads")
+        return 1
+    return _check(args.dir, categories[0])  # objects of another category are refused there
 
 
 def register(subparsers: Any) -> None:
@@ -113,6 +129,8 @@ def register(subparsers: Any) -> None:
     q.add_argument("--out", default=None, help=f"where to write the mapping (default DIR/{MAPPING_FILE})")
     q.add_argument("--force", action="store_true", help="overwrite an existing mapping")
     q.set_defaults(func=_cmd_import)
-    q = sub.add_parser("check", help="load DIR/apeloop.json as the task would and print its parts")
-    q.add_argument("dir")
+    q = sub.add_parser(
+        "check", help="load DIR/apeloop.json (or every object of a collection DIR) as the task would; print the parts"
+    )
+    q.add_argument("dir", help="an object's directory, or a collection's (a directory of objects)")
     q.set_defaults(func=_cmd_check)

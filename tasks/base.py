@@ -29,12 +29,12 @@ from harness.contract import ArticulationEstimate, CategorySpec, Goal, Joint, Ob
 from harness.contract.geometry import FloatArray, invert_pose, pose_from_wxyz
 from tasks.assets.asset import Asset, ProceduralAsset
 from tasks.assets.build import to_sapien_pose
-from tasks.assets.fit import check_fit
+from tasks.assets.collection import load_user_assets
 from tasks.assets.splits import SPLIT_SIZE, make_instance
-from tasks.assets.urdf import UrdfAsset, UrdfError, load_urdf_asset
+from tasks.assets.urdf import UrdfAsset
 from tasks.errors import TaskError
 from tasks.noise import make_depth_noise
-from tasks.placement import beyond_limits, episode_instance, seeded_rng
+from tasks.placement import beyond_limits, episode_instance, episode_object, seeded_rng
 from tasks.points import DEFAULT_POINTS, object_points, visible_ratios
 from tasks.sensing import CAMERA, CameraTaskEnv, Capture
 from tasks.viewpoints import VIEWPOINTS, WIDE_VIEWPOINT, CameraRig
@@ -57,7 +57,8 @@ class ArticulatedTaskEnv(CameraTaskEnv):
         split: Instance split the procedural objects come from (``train``, ``val``, ``test``).
         instance: A fixed instance index of the split (every episode the same object).
         asset: A fixed object: an :class:`~tasks.assets.asset.Asset`, or the directory of a
-            user URDF asset (see :mod:`tasks.assets.urdf`).
+            user URDF asset (see :mod:`tasks.assets.urdf`), or of a collection of them (each
+            episode draws one; see :mod:`tasks.assets.collection`).
         depth_noise: Depth-noise preset (:mod:`tasks.noise`).
         viewpoint: ``rig`` (the camera fixed to the robot's table, the default) or ``wide``
             (viewpoints drawn around the object; see :data:`VIEWPOINTS`).
@@ -101,15 +102,21 @@ class ArticulatedTaskEnv(CameraTaskEnv):
             raise TaskError(f"unknown split {split!r}; choose one of {sorted(SPLIT_SIZE)}")
         if instance is not None and not 0 <= instance < SPLIT_SIZE[split]:
             raise TaskError(f"instance {instance} outside split {split!r} (0..{SPLIT_SIZE[split] - 1})")
+        assets: tuple[Asset, ...]
         if isinstance(asset, str | os.PathLike):  # this instance's success amount (the laptop's: success_angle)
-            asset = self._load_user_asset(asset, getattr(self, "success_angle", self.__dict__.get("success_amount")))
-        if asset is not None and asset.category != self.category.name:
-            raise TaskError(
-                f"asset {asset.instance_id!r} is a {asset.category!r}; this task needs a {self.category.name!r}"
-            )
+            amount = getattr(self, "success_angle", self.__dict__.get("success_amount"))
+            assets = load_user_assets(asset, self.category, amount)
+        else:
+            assets = () if asset is None else (asset,)
+        for a in assets:
+            if a.category != self.category.name:
+                raise TaskError(
+                    f"asset {a.instance_id!r} is a {a.category!r}; this task needs a {self.category.name!r}"
+                )
         self.split = split
         self.instance = instance
-        self.fixed_asset = asset
+        self.user_assets = assets
+        """The objects an episode draws from (one: every episode's; none: the procedural ones)."""
         if viewpoint not in VIEWPOINTS:
             raise TaskError(f"unknown viewpoint {viewpoint!r}; choose one of {list(VIEWPOINTS)}")
         self.viewpoint = viewpoint
@@ -127,33 +134,26 @@ class ArticulatedTaskEnv(CameraTaskEnv):
                 "apeloop tasks run one environment per process (num_envs=1); use the harness's workers to parallelise"
             )
         if reconfiguration_freq is None:
-            # A new procedural instance (or a user asset's scale) may be drawn every episode.
-            fixed = asset is not None and getattr(asset, "scale_range", None) is None
-            reconfiguration_freq = 0 if (fixed or instance is not None) else 1
+            # A new procedural instance, object of a collection or scale may be drawn every episode.
+            fixed = len(assets) == 1 and getattr(assets[0], "scale_range", None) is None
+            reconfiguration_freq = 0 if (fixed or (not assets and instance is not None)) else 1
         super().__init__(*args, robot_uids=robot_uids, reconfiguration_freq=reconfiguration_freq, **kwargs)
 
     @classmethod
     def check_asset(cls, path: str | os.PathLike[str]) -> None:
-        """Check, without building an environment, that this task can use a user asset.
+        """Check, without building an environment, that this task can use a user asset, or
+        every object of a collection of them.
 
         Args:
-            path: Directory of a URDF asset (see :mod:`tasks.assets.urdf`).
+            path: Directory of a URDF asset (see :mod:`tasks.assets.urdf`) or of a collection
+                (:mod:`tasks.assets.collection`).
 
         Raises:
-            UrdfError: (a :class:`TaskError`) the asset cannot be loaded or does not fit the
-                category (its parts, its joint ranges); the one-line message names the file.
+            UrdfError: (a :class:`TaskError`) an asset cannot be loaded or does not fit the
+                category (its parts, its joint ranges), or the collection holds none or some
+                without a mapping; the one-line message names the files.
         """
-        cls._load_user_asset(path)
-
-    @classmethod
-    def _load_user_asset(cls, path: str | os.PathLike[str], success_amount: float | None = None) -> UrdfAsset:
-        try:
-            asset = load_urdf_asset(path)
-        except UrdfError as exc:
-            if "\n" not in str(exc):
-                raise
-            raise UrdfError(" ".join(str(exc).split())) from exc  # one line, for the command line
-        return check_fit(asset, cls.category, success_amount, path)  # its category, parts and joint ranges
+        load_user_assets(path, cls.category)  # their category, parts and joint ranges
 
     # ------------------------------------------------------------------ configuration
     @property
@@ -174,14 +174,16 @@ class ArticulatedTaskEnv(CameraTaskEnv):
         super()._load_agent(options, sapien.Pose(p=ROBOT_BASE.tolist()))
 
     def _choose_asset(self) -> Asset:
-        if isinstance(self.fixed_asset, UrdfAsset) and self.fixed_asset.scale_range:  # scale: episode seed stream 3
-            return self.fixed_asset.at_scale(float(self._seeded_rng(3).uniform(*self.fixed_asset.scale_range)))
-        if self.fixed_asset is not None:
-            return self.fixed_asset
-        index = self.instance
-        if index is None:
-            index = episode_instance(int(self._episode_seed[0]), self.split)
-        return ProceduralAsset(make_instance(self.category.name, self.split, index))
+        seed = int(self._episode_seed[0])
+        if not self.user_assets:
+            index = episode_instance(seed, self.split) if self.instance is None else self.instance
+            return ProceduralAsset(make_instance(self.category.name, self.split, index))
+        # A collection's object from its own stream, then the scale from stream 3 as for one object.
+        n = len(self.user_assets)
+        asset = self.user_assets[episode_object(seed, n) if n > 1 else 0]
+        if isinstance(asset, UrdfAsset) and asset.scale_range:
+            return asset.at_scale(float(self._seeded_rng(3).uniform(*asset.scale_range)))
+        return asset
 
     def _load_scene(self, options: dict[str, Any]) -> None:
         tb = self.scene.create_actor_builder()

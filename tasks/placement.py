@@ -8,15 +8,30 @@ import numpy as np
 from harness.contract.geometry import FloatArray, make_pose, rot_z
 from tasks.assets.splits import SPLIT_SIZE
 
+OBJECT_STREAM = 4
+"""The episode-seed stream that draws a user object from a collection (:func:`episode_object`)."""
+
 
 def seeded_rng(seed: int, stream: int) -> np.random.Generator:
-    """The generator of one use (``stream``) of an episode seed."""
+    """The generator of one use (``stream``) of an episode seed.
+
+    Streams: 0 the procedural instance (:func:`episode_instance`); 1 the object's pose, joint
+    states, target, robot start and camera; 2 the depth noise; 3 a user asset's scale; 4 the
+    object of a collection (:data:`OBJECT_STREAM`); 17 the point cloud's resampling. A new use
+    takes a new stream, so that the episodes of every older kind reproduce exactly.
+    """
     return np.random.default_rng([seed, stream])
 
 
 def episode_instance(seed: int, split: str) -> int:
     """Index of the procedural instance that episode ``seed`` draws from ``split``."""
     return int(seeded_rng(seed, 0).integers(SPLIT_SIZE[split]))
+
+
+def episode_object(seed: int, n: int) -> int:
+    """Index of the object that episode ``seed`` draws from a collection of ``n`` (uniform, with
+    replacement: each episode's object depends on its seed alone, never on the other episodes)."""
+    return int(seeded_rng(seed, OBJECT_STREAM).integers(n))
 
 
 def table_pose(x: float, y: float, yaw: float, half_height: float) -> FloatArray:

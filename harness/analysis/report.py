@@ -13,6 +13,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from harness.analysis.compare import compare_runs, to_markdown
+from harness.analysis.objects import objects_markdown
 from harness.analysis.sweep import ERROR_OF_KIND, predict_success
 from harness.eval.records import Run, load_run, read_json
 
@@ -175,7 +176,14 @@ def write_report(run_dirs: list[Path], out: Path, sweep_dirs: list[Path] | None 
             f"| {s.task} | {s.estimator} | {s.episodes} | {s.success_rate:.3f} | {s.success_ci95[0]:.3f}-{s.success_ci95[1]:.3f} | "
             f"{s.estimator_failures} | {s.all_parts_5deg_5cm:.2f} | {s.timing['estimate_s']:.4f} | {s.timing['episode_s']:.3f} |"
         )
-    md += ["", f"![success]({_success_plot(runs, out)})", "", "## Errors per part and joint", ""]
+    md += [
+        "",
+        f"![success]({_success_plot(runs, out)})",
+        "",
+        *objects_markdown(runs),
+        "## Errors per part and joint",
+        "",
+    ]
     md += [
         "| task | estimator | part | rotation median (deg) | translation median (m) | failed |",
         "|---|---|---|---|---|---|",

@@ -40,8 +40,9 @@ class EvalConfig:
         split: Instance split to evaluate on (held-out ``test`` by default).
         depth_noise: Depth-noise preset.
         n_points: Points in the observation's point cloud.
-        asset: A user URDF directory (PartNet-Mobility layout with ``apeloop.json``) to
-            evaluate on instead of the procedural instances.
+        asset: A user URDF directory (PartNet-Mobility layout with ``apeloop.json``), or a
+            directory of them (each episode draws one from its seed), to evaluate on instead
+            of the procedural instances; the task reads it, the harness only passes it on.
         policy: Registered policy spec, ``NAME[:key=value,...]``.
         episode_timeout: Seconds one episode may take in a worker (its watchdog), counted from
             the moment its seed is sent; a worker's start-up is outside it.

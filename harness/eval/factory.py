@@ -123,7 +123,8 @@ def task_class(task: str) -> Any:
 
 
 def check_task_inputs(config: EvalConfig) -> None:
-    """Fail before any output on what would make every episode fail: a broken user asset."""
+    """Fail before any output on what would make every episode fail: a broken user asset (or
+    any broken object of a collection: the task checks them all)."""
     if config.asset is not None:
         task_class(config.task).check_asset(config.asset)
 
