@@ -109,7 +109,7 @@ def _cmd_fit_mean_pose(args: argparse.Namespace) -> int:
 
 
 def _cmd_accuracy(args: argparse.Namespace) -> int:
-    from dicart.paper import compare_to_paper, to_markdown
+    from dicart.paper import compare_to_paper, target_rows, to_markdown
     from harness.eval.records import load_run
 
     out: list[dict[str, Any]] = []
@@ -119,6 +119,7 @@ def _cmd_accuracy(args: argparse.Namespace) -> int:
         if not rows:
             print(f"{d}: the paper has no numbers for {run.summary.task}", file=sys.stderr)
             continue
+        rows += target_rows(run)
         print(to_markdown(run.summary, rows) + "\n")
         out.append({"run": str(d), "task": run.summary.task, "estimator": run.summary.estimator, "rows": rows})
     if args.json:

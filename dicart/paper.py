@@ -10,8 +10,10 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from harness.contract import CATEGORIES
-from harness.eval.records import MetricSummary, RunSummary
+from harness.eval.records import MetricSummary, Run, RunSummary
 
 PAPER_ARTIMAGE: dict[str, dict[str, list[float]]] = {
     "drawer": {
@@ -73,8 +75,31 @@ def compare_to_paper(summary: RunSummary) -> list[dict[str, Any]]:
     return rows
 
 
+def target_rows(run: Run) -> list[dict[str, Any]]:
+    """Rows for the episode's target part (the drawer or lid to open), whichever part it was:
+    mean and median rotation and translation error over the episodes (a failed estimate is
+    +inf: it makes the mean infinite and counts in ``failed``). No paper number: the paper
+    reports per part."""
+    rows = []
+    for key, kind in (("rotation_error_deg", "rotation (deg)"), ("translation_error_m", "translation (m)")):
+        errors = np.array(run.target_errors(key), dtype=np.float64)
+        finite = np.isfinite(errors)
+        rows.append(
+            {
+                "item": "target part",
+                "error": kind,
+                "mean": float(errors.mean()) if finite.all() and len(errors) else None,
+                "median": float(np.median(errors)) if len(errors) else None,
+                "failed": int((~finite).sum()),
+                "paper_mean": "-",
+                "meets": False,
+            }
+        )
+    return rows
+
+
 def to_markdown(summary: RunSummary, rows: list[dict[str, Any]]) -> str:
-    """One run's rows as a markdown table."""
+    """One run's rows as a markdown table (rows without a paper number say ``-`` there)."""
 
     def f(x: float | None) -> str:
         return "inf" if x is None else f"{x:.4g}"
@@ -86,7 +111,7 @@ def to_markdown(summary: RunSummary, rows: list[dict[str, Any]]) -> str:
         "|---|---|---|---|---|---|---|",
     ]
     lines += [
-        f"| {r['item']} | {r['error']} | {f(r['mean'])} | {f(r['median'])} | {r['failed']} | {r['paper_mean']} | {'yes' if r['meets'] else 'no'} |"
+        f"| {r['item']} | {r['error']} | {f(r['mean'])} | {f(r['median'])} | {r['failed']} | {r['paper_mean']} | {('yes' if r['meets'] else 'no') if r['paper_mean'] != '-' else '-'} |"
         for r in rows
     ]
     return "\n".join([*lines, "", POSE_DISTRIBUTION_NOTE])

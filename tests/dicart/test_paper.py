@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from dicart.paper import PAPER_ARTIMAGE, compare_to_paper
+from dicart.paper import PAPER_ARTIMAGE, compare_to_paper, target_rows
 from harness.eval.records import RunSummary
 from tests.dicart.test_cli import _summary
 
@@ -25,3 +25,23 @@ def test_paper_rows_compare_means_and_count_failures_against_the_estimator() -> 
     failed = {(r["item"], r["error"]): r for r in compare_to_paper(_run(1.0, 2))}
     assert not failed["base", "rotation (deg)"]["meets"]  # a failed estimate is never better than the paper
     assert compare_to_paper(_run(1.0, 0, "PushCube-v1")) == []
+
+
+class _FakeRun:
+    """What target_rows reads of a Run: the target errors of its episodes."""
+
+    def __init__(self, errors: dict[str, list[float]]) -> None:
+        self.errors = errors
+
+    def target_errors(self, key: str) -> list[float]:
+        return self.errors[key]
+
+
+def test_target_rows_are_the_means_and_medians_of_the_target_errors() -> None:
+    run = _FakeRun({"rotation_error_deg": [1.0, 2.0, 6.0], "translation_error_m": [0.01, 0.03, 0.02]})
+    rows = {r["error"]: r for r in target_rows(run)}  # type: ignore[arg-type]
+    assert rows["rotation (deg)"]["mean"] == pytest.approx(3.0) and rows["rotation (deg)"]["median"] == 2.0
+    assert rows["translation (m)"]["mean"] == pytest.approx(0.02) and rows["translation (m)"]["failed"] == 0
+    failed = {r["error"]: r for r in target_rows(_FakeRun({k: [1.0, float("inf")] for k in run.errors}))}  # type: ignore[arg-type]
+    assert failed["rotation (deg)"]["mean"] is None and failed["rotation (deg)"]["failed"] == 1
+    assert all(r["item"] == "target part" and r["paper_mean"] == "-" for r in failed.values())
