@@ -19,7 +19,7 @@ from harness.contract.registry import COMMANDS, TASKS
 def _cmd_eval(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from harness.eval.config import PRESETS, EvalConfig, RunError
+    from harness.eval.config import PRESETS, EvalConfig, RunError, parse_shard, run_seeds
     from harness.eval.records import EpisodeRecord
     from harness.eval.runner import run_eval
 
@@ -28,6 +28,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     preset = PRESETS[args.preset]
     episodes = args.episodes if args.episodes is not None else preset["episodes"]
     seed = args.seed if args.seed is not None else preset["seed"]
+    shard = parse_shard(args.shard) if args.shard is not None else None
     config = EvalConfig(
         args.task,
         args.estimator,
@@ -41,8 +42,10 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         estimator_timeout=args.estimator_timeout,
         estimator_python=args.estimator_python,
         viewpoint=args.viewpoint,
+        shard=shard,
     )
-    bar = tqdm(total=episodes, desc=f"{args.task} {args.estimator}", unit="ep", disable=args.quiet)
+    desc = f"{args.task} {args.estimator}" + (f" shard {shard}" if shard else "")
+    bar = tqdm(total=len(run_seeds(config)), desc=desc, unit="ep", disable=args.quiet)
     wins = 0
 
     def on_episode(record: EpisodeRecord, done: int, total: int) -> None:
@@ -64,8 +67,29 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     bar.close()
     lo, hi = summary.success_ci95
     print(
-        f"{summary.task} {summary.estimator}: success {summary.successes}/{summary.episodes}"
+        f"{desc}: success {summary.successes}/{summary.episodes}"
         f" = {summary.success_rate:.3f} (95% CI {lo:.3f}-{hi:.3f}); failures {dict(summary.failures)}; wrote {args.out}"
+    )
+    return 0
+
+
+def _cmd_merge(args: argparse.Namespace) -> int:
+    from harness.eval.merge import merge_shards
+
+    summary = merge_shards(
+        args.dirs,
+        Path(args.out),
+        allow_incomplete=args.allow_incomplete,
+        on_note=lambda line: print(f"apeloop merge: note: {line}", file=sys.stderr),
+    )
+    missing = summary.provenance.get("missing_seeds", [])
+    lo, hi = summary.success_ci95
+    n = len(args.dirs)
+    print(
+        f"{summary.task} {summary.estimator}: merged {n} shard{'s' * (n != 1)}, success {summary.successes}/"
+        f"{summary.episodes} = {summary.success_rate:.3f} (95% CI {lo:.3f}-{hi:.3f})"
+        + (f"; INCOMPLETE, {len(missing)} seeds missing" if missing else "")
+        + f"; wrote {args.out}"
     )
     return 0
 
@@ -208,7 +232,23 @@ def _add_core_commands(sub: argparse._SubParsersAction) -> None:
         help="comma-separated failure classes to run again, e.g. worker_timeout,worker_crashed (earlier attempts kept)",
     )
     p.add_argument("--rerun", action="store_true", help="write one rerun recording per episode to OUT/rerun/")
+    p.add_argument(
+        "--shard",
+        default=None,
+        metavar="I/N",
+        help="run only shard I of N (0 <= I < N): the episodes i with i mod N == I, for a job array; "
+        "join the N shard directories with apeloop merge",
+    )
     p.set_defaults(func=_cmd_eval)
+    p = sub.add_parser("merge", help="join the shard directories of a run (eval --shard I/N) into one run directory")
+    p.add_argument("dirs", nargs="+", metavar="SHARD_DIR")
+    p.add_argument("--out", required=True, help="the merged run's directory (new or empty)")
+    p.add_argument(
+        "--allow-incomplete",
+        action="store_true",
+        help="merge even with episodes missing (summary.json lists them as missing_seeds; eval resumes them)",
+    )
+    p.set_defaults(func=_cmd_merge)
     p = sub.add_parser("report", help="report.md with plots from results (and sweep) directories")
     p.add_argument("dirs", nargs="+")
     p.add_argument("--out", default="runs/report")

@@ -1,10 +1,11 @@
-"""The orchestration layer: configuration, one episode, workers, records and runs.
+"""The orchestration layer: configuration, one episode, workers, records, runs and their merges.
 
 It reaches tasks, policies and estimators only by name, through the registries of
 :mod:`harness.contract.registry` (see :mod:`harness.eval.factory`).
 """
 
-from harness.eval.config import PRESETS, EvalConfig, HarnessError, RunError, episode_seeds
+from harness.eval.config import PRESETS, EvalConfig, HarnessError, RunError, Shard, episode_seeds, run_seeds
+from harness.eval.merge import merge_shards
 from harness.eval.records import EpisodeRecord, Run, RunSummary, load_run, scan_records
 from harness.eval.runner import run_eval
 
@@ -16,8 +17,11 @@ __all__ = [
     "Run",
     "RunError",
     "RunSummary",
+    "Shard",
     "episode_seeds",
     "load_run",
+    "merge_shards",
     "run_eval",
+    "run_seeds",
     "scan_records",
 ]

@@ -1,9 +1,10 @@
-"""What a closed-loop evaluation is: its configuration, presets and episode seeds."""
+"""What a closed-loop evaluation is: its configuration, presets, episode seeds and shards."""
 
 from __future__ import annotations
 
 import dataclasses
 import difflib
+import re
 from typing import Any
 
 from harness.contract.errors import ApeloopError
@@ -52,6 +53,9 @@ class EvalConfig:
             environment, with apeloop installed in it); None: this one.
         viewpoint: The task's camera: ``rig`` (fixed to the robot's table, the closed-loop
             default) or ``wide`` (viewpoints drawn around the object, for estimator benchmarks).
+        shard: Run only this shard of the episodes (:class:`Shard`, :func:`run_seeds`); None:
+            all of them. ``episodes`` and ``seed`` stay the whole run's, so every shard of a run
+            has the same configuration but for this field.
 
     ``episode_timeout``, ``estimator_timeout`` and ``estimator_python`` change how faults are handled, never an episode's record: a run resumes
     under other values (:data:`RESUMABLE_FIELDS`).
@@ -70,6 +74,7 @@ class EvalConfig:
     estimator_timeout: float = 60.0
     estimator_python: str | None = None
     viewpoint: str = "rig"
+    shard: Shard | None = None
 
     def __post_init__(self) -> None:
         _check_name("task", self.task, TASKS.names())
@@ -84,10 +89,18 @@ class EvalConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float) or not 0 < value < 86_400:
                 raise RunError(f"{name} must be a number of seconds in (0, 86400), got {value!r}")
+        if self.shard is not None:
+            # config.json holds the shard as an object: make it a Shard, so equality (resume) holds
+            object.__setattr__(self, "shard", _checked_shard(self.shard, self.episodes))
 
     def to_dict(self) -> dict[str, Any]:
-        """The JSON-able configuration (``config.json``)."""
-        return dataclasses.asdict(self)
+        """The JSON-able configuration (``config.json``); ``shard`` only when there is one, so an
+        unsharded run's file is what apeloop wrote before shards existed (and older versions,
+        which refuse unknown keys, still read it)."""
+        d = dataclasses.asdict(self)
+        if self.shard is None:
+            del d["shard"]
+        return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> EvalConfig:
@@ -117,3 +130,60 @@ PRESETS: dict[str, dict[str, int]] = {
 def episode_seeds(seed: int, n: int) -> list[int]:
     """Seeds of a run's episodes: ``(seed * 1_000_003 + i) mod 2**31``; prefix-stable in ``n``."""
     return [(seed * 1_000_003 + i) % 2**31 for i in range(n)]
+
+
+@dataclasses.dataclass(frozen=True)
+class Shard:
+    """Shard ``index`` of ``count`` (``apeloop eval --shard INDEX/COUNT``).
+
+    Episode ``i`` of a run (seed ``episode_seeds(seed, episodes)[i]``) belongs to shard
+    ``i mod count``: the shards are disjoint, cover every episode once, and each is
+    prefix-stable in the episode count, as the run's seeds are (a run with more episodes adds
+    episodes to the end of every shard and moves none). Shards differ in size by at most one.
+    """
+
+    index: int
+    count: int
+
+    def __str__(self) -> str:
+        return f"{self.index}/{self.count}"
+
+    def select(self, seeds: list[int]) -> list[int]:
+        """The seeds of this shard: every ``count``-th of ``seeds``, from position ``index``."""
+        return seeds[self.index :: self.count]
+
+
+def _checked_shard(shard: Any, episodes: int) -> Shard:
+    """``shard`` (a :class:`Shard`, or its ``config.json`` object) as a :class:`Shard`, checked."""
+    index: Any = None
+    count: Any = None
+    if isinstance(shard, Shard):
+        index, count = shard.index, shard.count
+    elif isinstance(shard, dict) and set(shard) == {"index", "count"}:
+        index, count = shard["index"], shard["count"]
+    if not all(isinstance(v, int) and not isinstance(v, bool) for v in (index, count)):
+        raise RunError(f"shard must be {{'index': I, 'count': N}}, two whole numbers, got {shard!r}")
+    if not 0 <= index < count:
+        raise RunError(f"shard {index}/{count}: need 0 <= index < count (shards are numbered from 0)")
+    if count > episodes:  # a job array larger than the run: some of its jobs would do nothing
+        raise RunError(f"shard {index}/{count}: {count} shards of {episodes} episodes would leave some empty")
+    return Shard(index, count)
+
+
+def parse_shard(spec: str) -> Shard:
+    """Parse ``INDEX/COUNT`` (``--shard``); :class:`RunError` saying what is wrong otherwise."""
+    match = re.fullmatch(r"\s*([0-9]+)\s*/\s*([0-9]+)\s*", spec)
+    if match is None:
+        raise RunError(f"--shard {spec!r}: expected INDEX/COUNT, two whole numbers with 0 <= INDEX < COUNT, e.g. 0/4")
+    index, count = int(match[1]), int(match[2])
+    if count == 0:
+        raise RunError(f"--shard {spec!r}: the count must be at least 1")
+    if index >= count:
+        raise RunError(f"--shard {spec!r}: the index must be below the count (shards 0 to {count - 1})")
+    return Shard(index, count)
+
+
+def run_seeds(config: EvalConfig) -> list[int]:
+    """The seeds a run with ``config`` evaluates, in order: its episodes' seeds, or its shard's."""
+    seeds = episode_seeds(config.seed, config.episodes)
+    return seeds if config.shard is None else config.shard.select(seeds)

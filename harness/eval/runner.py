@@ -11,6 +11,10 @@ Files in the output directory:
 - ``summary.json``: aggregates (:func:`~harness.eval.summary.summarize_run`), rewritten at the
   end of a run.
 
+A run with a shard (``EvalConfig.shard``, ``--shard I/N``) runs and records only its shard's
+seeds (:func:`~harness.eval.config.run_seeds`) and resumes only as the same shard;
+:mod:`harness.eval.merge` joins the shards into one run's directory.
+
 JSON files are written to a temporary file, fsynced and renamed, so a kill leaves the old or
 the new file, never half of one. An exclusive lock on ``OUT/.lock`` refuses a second run into
 the same directory while one is running.
@@ -32,7 +36,7 @@ from typing import Any
 from harness.contract.errors import ApeloopError
 from harness.contract.estimator import Estimator
 from harness.contract.registry import POLICIES, parse_spec
-from harness.eval.config import RESUMABLE_FIELDS, EvalConfig, RunError, episode_seeds
+from harness.eval.config import RESUMABLE_FIELDS, EvalConfig, RunError, run_seeds
 from harness.eval.factory import (
     check_task_inputs,
     estimator_config,
@@ -116,16 +120,19 @@ def _check_estimator(out: Path, estimator: Estimator, has_records: bool) -> None
 
 def _check_config(out: Path, config: EvalConfig) -> None:
     """Refuse to resume a directory that holds another run (the episode count and the fault
-    limits may change: :data:`~harness.eval.config.RESUMABLE_FIELDS`)."""
+    limits may change: :data:`~harness.eval.config.RESUMABLE_FIELDS`; the shard may not)."""
     path = out / "config.json"
     if path.exists():
         old = read_json(path)
         try:
             kept = {k: getattr(config, k) for k in RESUMABLE_FIELDS}
-            same = isinstance(old, dict) and EvalConfig.from_dict({**old, **kept}) == config
+            stored = EvalConfig.from_dict({**old, **kept}) if isinstance(old, dict) else None
         except ApeloopError:
-            same = False
-        if not same:
+            stored = None
+        if stored is not None and stored != config and dataclasses.replace(stored, shard=config.shard) == config:
+            was, now = (f"shard {c.shard}" if c.shard else "no shard" for c in (stored, config))
+            raise RunError(f"{out} holds this run as {was}, not {now}; a shard resumes only as the same shard")
+        if stored != config:
             raise RunError(f"{out} holds results of another run ({old}); use a new --out or the same settings")
     write_json_atomic(path, config.to_dict())
 
@@ -150,7 +157,7 @@ def provenance(config: EvalConfig, estimator: Estimator) -> dict[str, Any]:
         "config": config.to_dict(),
         "estimator_options": estimator_config(estimator),
         "estimator": estimator_provenance(estimator),
-        "seeds": episode_seeds(config.seed, config.episodes),
+        "seeds": run_seeds(config),
         "git_revision": rev,
         "versions": versions,
         "python": platform.python_version(),
@@ -291,7 +298,7 @@ def _run_locked(
         note(line)
     _check_config(out, config)
     _check_estimator(out, estimator, bool(log.records))
-    wanted = episode_seeds(config.seed, config.episodes)
+    wanted = run_seeds(config)  # the whole run's seeds, or its shard's
     again = {r.seed for r in log.records if r.failure in retry} & set(wanted)
     if again:
         note(f"running {len(again)} episodes again ({', '.join(retry)}); earlier attempts kept in {out / ATTEMPTS}")

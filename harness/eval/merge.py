@@ -1,0 +1,368 @@
+"""Joining the shard directories of a run (``apeloop eval --shard I/N``) into one run directory.
+
+:func:`merge_shards` reads each shard's ``config.json``, ``estimator.json``, ``episodes.jsonl``
+(through :func:`~harness.eval.records.scan_records`, the only reader), ``summary.json`` and
+``attempts.jsonl``; refuses shards that do not make one run; and writes the directory an
+unsharded ``apeloop eval`` would have written: the configuration without its shard, the records
+in the run's seed order, the summary :func:`~harness.eval.summary.summarize_run` computes from
+them. The summary's provenance adds ``merged_from`` (each shard's directory, shard, episode
+count and the provenance its own summary held) and, for a merge with ``allow_incomplete``,
+``missing_seeds``. ``apeloop report``, ``compare`` and ``check`` read the result as any run, and
+``apeloop eval`` with the run's configuration (no ``--shard``) resumes it: it runs the missing
+seeds.
+
+Every file is written into a hidden directory beside the output, fsynced, and the directory is
+renamed into place last, so a merge that fails or is killed leaves no output at all.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import fcntl
+import json
+import os
+import secrets
+import shutil
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from harness.contract.errors import ApeloopError
+from harness.eval.config import EvalConfig, RunError, Shard, episode_seeds, run_seeds
+from harness.eval.records import SCHEMA_VERSION, EpisodeRecord, RunSummary, read_json, scan_records
+from harness.eval.runner import ATTEMPTS, write_json_atomic
+from harness.eval.summary import summarize_run
+
+SHARD_PROVENANCE = ("estimator", "git_revision", "versions", "python")
+"""Provenance a shard's summary holds of its own (the rest follows from the configuration);
+the merged summary takes each from the first shard that has a summary and lists every shard's."""
+
+
+class MergeError(RunError):
+    """Shard directories that do not make one run, or an output that is in the way."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ShardDir:
+    """What one shard directory holds.
+
+    Attributes:
+        path: The directory.
+        config: Its configuration (with its shard).
+        estimator_options: The estimator's resolved options (``estimator.json``).
+        records: Records of the shard's own seeds, in file order.
+        foreign: Seeds recorded in it that belong to no seed of its shard.
+        provenance: Its summary's provenance; None when it has no summary (an interrupted run).
+        attempts: Its earlier attempts (``attempts.jsonl``) of the shard's own seeds.
+        notes: What reading it dropped or ignored, one line each.
+    """
+
+    path: Path
+    config: EvalConfig
+    estimator_options: Any
+    records: list[EpisodeRecord]
+    foreign: list[int]
+    provenance: Mapping[str, Any] | None
+    attempts: list[dict[str, Any]]
+    notes: list[str]
+
+    @property
+    def shard(self) -> Shard:
+        assert self.config.shard is not None  # read_shard refuses a directory without one
+        return self.config.shard
+
+
+def _read_summary_provenance(path: Path) -> Mapping[str, Any] | None:
+    """The provenance of ``path/summary.json`` (None without one), after refusing a schema
+    version this apeloop does not know."""
+    summary = path / "summary.json"
+    if not summary.exists():
+        return None
+    data = read_json(summary)
+    provenance = data.get("provenance") if isinstance(data, dict) else None
+    if isinstance(provenance, dict):  # else from_dict says what is wrong
+        version = provenance.get("schema_version", 1)  # summaries before the field were version 1
+        if isinstance(version, bool) or not isinstance(version, int) or not 1 <= version <= SCHEMA_VERSION:
+            raise MergeError(
+                f"{summary}: schema version {version!r} is unknown to this apeloop (it reads 1 to"
+                f" {SCHEMA_VERSION}); merge with the apeloop that wrote it"
+            )
+    return dict(RunSummary.from_dict(data, str(summary)).provenance)
+
+
+def _read_attempts(path: Path) -> list[dict[str, Any]]:
+    """Earlier attempts in ``attempts.jsonl``; a torn last line is skipped, as a resume does."""
+    out: list[dict[str, Any]] = []
+    if path.exists():
+        for line in path.read_text().splitlines():
+            with contextlib.suppress(json.JSONDecodeError):
+                attempt = json.loads(line)
+                if isinstance(attempt, dict) and isinstance(attempt.get("seed"), int):
+                    out.append(attempt)
+    return out
+
+
+def read_shard(path: Path) -> ShardDir:
+    """Read one shard directory; :class:`MergeError` (or a ``ResultsError``) naming the file."""
+    if not path.is_dir():
+        raise MergeError(f"{path}: no such directory")
+    if not (path / "config.json").exists():
+        raise MergeError(f"{path}: not an apeloop eval directory (no config.json)")
+    raw = read_json(path / "config.json")
+    try:
+        config = EvalConfig.from_dict(raw) if isinstance(raw, dict) else None
+    except ApeloopError as exc:
+        raise MergeError(f"{path / 'config.json'}: {exc}") from exc
+    if config is None:
+        raise MergeError(f"{path / 'config.json'}: a configuration is a JSON object, got {type(raw).__name__}")
+    if config.shard is None:
+        raise MergeError(f"{path}: not a shard (its config.json has no shard); merge directories of eval --shard I/N")
+    provenance = _read_summary_provenance(path)
+    if (path / "estimator.json").exists():
+        options = read_json(path / "estimator.json")
+    elif provenance is not None and "estimator_options" in provenance:
+        options = provenance["estimator_options"]
+    else:
+        raise MergeError(f"{path}: no estimator.json, so what ran is unknown")
+    log = scan_records(path / "episodes.jsonl")
+    notes = log.notes(path / "episodes.jsonl")
+    own = set(run_seeds(config))
+    foreign = [r.seed for r in log.records if r.seed not in own]
+    if foreign:  # the runner ignores them too (they count neither as done nor in the summary)
+        notes.append(f"{path}: ignored {len(foreign)} records of seeds outside shard {config.shard}: {foreign[:10]}")
+    records = [r for r in log.records if r.seed in own]
+    attempts = [a for a in _read_attempts(path / ATTEMPTS) if a["seed"] in own]
+    return ShardDir(path, config, options, records, foreign, provenance, attempts, notes)
+
+
+@contextlib.contextmanager
+def _held(path: Path) -> Iterator[None]:
+    """Hold a shared lock on a shard's ``.lock`` while merging: a shard whose run is still going
+    is refused (naming its holder), and no run starts in it before the merge is done."""
+    lock = path / ".lock"
+    if not lock.exists():
+        yield
+        return
+    with lock.open("r") as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = fh.read().strip() or "another process"
+            raise MergeError(f"{path} is in use by {holder}; merge it when its run has finished") from None
+        yield
+
+
+def _differences(a: Any, b: Any) -> str:
+    """``key a -> b`` for every key of two dicts whose values differ."""
+    keys = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+    return ", ".join(f"{k} {a.get(k)!r} -> {b.get(k)!r}" for k in keys)
+
+
+def _check_one_run(shards: Sequence[ShardDir]) -> None:
+    """Refuse shards of different runs, splits or estimators, a shard given twice, and a seed
+    recorded in two shards."""
+    first = shards[0]
+    base = dataclasses.replace(first.config, shard=None).to_dict()
+    for s in shards[1:]:
+        other = dataclasses.replace(s.config, shard=None).to_dict()
+        if other != base:
+            raise MergeError(
+                f"{first.path} and {s.path} are shards of different runs ({_differences(base, other)}); "
+                "everything but the shard must agree"
+            )
+        if s.shard.count != first.shard.count:
+            raise MergeError(f"{first.path} is shard {first.shard} but {s.path} is shard {s.shard}: different splits")
+    by_index: dict[int, ShardDir] = {}
+    for s in shards:
+        if s.shard.index in by_index:
+            twice = by_index[s.shard.index].path
+            raise MergeError(f"{twice} and {s.path} are both shard {s.shard}: its episodes would count twice")
+        by_index[s.shard.index] = s
+    for s in shards[1:]:
+        if s.estimator_options != first.estimator_options:
+            changed = _differences(first.estimator_options, s.estimator_options)
+            raise MergeError(f"{first.path} and {s.path} ran different estimators (changed: {changed})")
+    where: dict[int, Path] = {}
+    for s in shards:  # every recorded seed, the foreign ones too: two copies leave no way to choose
+        for seed in [r.seed for r in s.records] + s.foreign:
+            if seed in where:
+                raise MergeError(f"seed {seed} is recorded in both {where[seed]} and {s.path}; merge one copy of it")
+            where[seed] = s.path
+
+
+def _missing(shards: Sequence[ShardDir], wanted: list[int], allow_incomplete: bool) -> list[int]:
+    """The run's seeds no shard recorded; :class:`MergeError` when there are some and
+    ``allow_incomplete`` is false, saying which shards lack what."""
+    have = {r.seed for s in shards for r in s.records}
+    missing = [s for s in wanted if s not in have]
+    if not have:
+        raise MergeError("the shards hold no episode records: nothing to merge")
+    if missing and not allow_incomplete:
+        count = shards[0].shard.count
+        given = {s.shard.index: s for s in shards}
+        lacking = []
+        for i in range(count):
+            if i not in given:
+                lacking.append(f"shard {i}/{count} not given")
+                continue
+            own = run_seeds(given[i].config)
+            n = sum(seed not in have for seed in own)
+            if n:
+                lacking.append(f"shard {i}/{count} ({given[i].path}) lacks {n} of {len(own)} episodes")
+        raise MergeError(
+            f"incomplete: {'; '.join(lacking)}. Run or resume those shards (a shard's own eval command resumes"
+            " it), or merge with --allow-incomplete (the missing seeds are then recorded)"
+        )
+    return missing
+
+
+def _provenance(
+    shards: Sequence[ShardDir], config: EvalConfig, missing: list[int], note: Callable[[str], None]
+) -> dict[str, Any]:
+    """The merged summary's provenance: what ``apeloop eval`` records for the whole run, with
+    the shards' own provenance from the first shard (by index) that has a summary."""
+    with_summary = [s for s in shards if s.provenance is not None]
+    own: Mapping[str, Any] = {}
+    if with_summary and with_summary[0].provenance is not None:
+        own = with_summary[0].provenance
+    if not with_summary:
+        note("no shard has a summary.json (each was interrupted): the merged one lacks their git revision and versions")
+    for key in SHARD_PROVENANCE:
+        values = {json.dumps((s.provenance or {}).get(key), sort_keys=True) for s in with_summary}
+        if len(values) > 1:
+            note(f"the shards differ in {key}; the merged summary names {with_summary[0].path}'s, merged_from each's")
+    provenance: dict[str, Any] = {
+        "config": config.to_dict(),
+        "estimator_options": shards[0].estimator_options,
+        "estimator": own.get("estimator"),
+        "seeds": run_seeds(config),
+        "git_revision": own.get("git_revision", "unknown"),
+        "versions": own.get("versions"),
+        "python": own.get("python"),
+        "schema_version": SCHEMA_VERSION,
+    }
+    if missing:
+        provenance["missing_seeds"] = missing
+    provenance["merged_from"] = [
+        {
+            "path": str(s.path.resolve()),
+            "shard": str(s.shard),
+            "episodes": len(s.records),
+            **{k: s.provenance.get(k) for k in SHARD_PROVENANCE if s.provenance is not None},
+        }
+        for s in shards
+    ]
+    return provenance
+
+
+def _check_out(out: Path) -> None:
+    if out.exists() and not out.is_dir():
+        raise MergeError(f"--out {out} exists and is not a directory")
+    if out.is_dir() and any(out.iterdir()):
+        raise MergeError(f"--out {out} exists and is not empty; merge into a new directory")
+
+
+def _write_jsonl_atomic(path: Path, rows: Sequence[Mapping[str, Any]]) -> None:
+    """One JSON line per row, as the runner appends them, through a fsynced temporary file."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    with tmp.open("wb") as fh:
+        for row in rows:
+            fh.write((json.dumps(row) + "\n").encode())
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _write(
+    out: Path, shards: Sequence[ShardDir], config: EvalConfig, records: list[EpisodeRecord], summary: RunSummary
+) -> None:
+    """Write the merged run into a hidden directory beside ``out``, then rename it to ``out``
+    (an empty ``out`` is replaced), so the output appears whole or not at all."""
+    staging = out.parent / f".{out.name}.merge-{os.getpid()}-{secrets.token_hex(4)}"
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        staging.mkdir()
+        write_json_atomic(staging / "config.json", config.to_dict())
+        write_json_atomic(staging / "estimator.json", shards[0].estimator_options)
+        _write_jsonl_atomic(staging / "episodes.jsonl", [r.to_dict() for r in records])
+        order = {seed: i for i, seed in enumerate(run_seeds(config))}
+        attempts = sorted((a for s in shards for a in s.attempts), key=lambda a: order[a["seed"]])  # stable
+        if attempts:
+            _write_jsonl_atomic(staging / ATTEMPTS, attempts)
+        kept = {r.seed for r in records}
+        for s in shards:  # rerun recordings (--rerun) of the merged episodes
+            for rrd in sorted((s.path / "rerun").glob("*.rrd")):
+                if rrd.stem.isdigit() and int(rrd.stem) in kept:
+                    (staging / "rerun").mkdir(exist_ok=True)
+                    shutil.copy2(rrd, staging / "rerun" / rrd.name)
+        write_json_atomic(staging / "summary.json", summary.to_dict())
+        _fsync_dir(staging)
+        os.replace(staging, out)
+        _fsync_dir(out.parent)
+    except (OSError, RunError) as exc:  # RunError: write_json_atomic's, naming the hidden file
+        shutil.rmtree(staging, ignore_errors=True)
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
+        raise MergeError(f"cannot write {out}: {reason}") from exc
+    except BaseException:  # a kill (KeyboardInterrupt) leaves no half-written staging directory either
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+
+
+def merge_shards(
+    dirs: Sequence[str | Path],
+    out: str | Path,
+    allow_incomplete: bool = False,
+    on_note: Callable[[str], None] | None = None,
+) -> RunSummary:
+    """Merge the shard directories of one run into ``out``; returns the merged summary.
+
+    Refused, before anything is written (:class:`MergeError`, or a ``ResultsError`` naming a
+    malformed file): a directory that is not a shard; shards whose configurations differ in
+    anything but the shard, or whose estimators resolved differently (``estimator.json``);
+    shards of different counts; a shard given twice; a seed recorded in two shards; a summary of
+    a schema version this apeloop does not know; a shard whose run is still going; missing
+    seeds (a shard not given or not finished) unless ``allow_incomplete``; and an ``out`` that
+    exists and is not an empty directory.
+
+    Args:
+        dirs: The shard directories (``apeloop eval --shard I/N --out DIR``), in any order.
+        out: The merged run's directory (created).
+        allow_incomplete: Merge even with seeds missing; the summary counts the episodes there
+            are, and its provenance lists the others as ``missing_seeds``.
+        on_note: Called with one line for anything worth knowing that is no error (what reading
+            a shard dropped, seeds missing, shards that ran different code).
+    """
+    note = on_note or (lambda line: None)
+    out = Path(out)
+    paths = [Path(d) for d in dirs]
+    if not paths:
+        raise MergeError("no shard directories given")
+    _check_out(out)
+    with contextlib.ExitStack() as stack:
+        for p in paths:
+            stack.enter_context(_held(p))
+        shards = sorted((read_shard(p) for p in paths), key=lambda s: s.shard.index)
+        _check_one_run(shards)
+        config = dataclasses.replace(shards[0].config, shard=None)
+        wanted = episode_seeds(config.seed, config.episodes)
+        missing = _missing(shards, wanted, allow_incomplete)
+        for s in shards:
+            for line in s.notes:
+                note(line)
+        if missing:
+            note(f"merged an incomplete run: {len(missing)} of {len(wanted)} seeds missing: {missing[:10]}")
+        by_seed = {r.seed: r for s in shards for r in s.records}
+        records = [by_seed[seed] for seed in wanted if seed in by_seed]
+        summary = summarize_run(records, config, _provenance(shards, config, missing, note))
+        _check_out(out)  # once more: another process may have written it meanwhile
+        _write(out, shards, config, records, summary)
+    return summary
