@@ -157,10 +157,9 @@ class TrainConfig:
 
 
 SHIPPED_RECIPES: dict[str, dict[str, Any]] = {
-    # dicart/checkpoints/drawer.pt: `apeloop train --category drawer --epochs 60 ...` (the defaults)
-    "drawer": {"category": "drawer", "epochs": 60},
-    # dicart/checkpoints/laptop.pt predates normals, moments and the rotation head
-    "laptop": {"category": "laptop", "epochs": 70, "normals": False, "moments": False, "rot_weight": 0.0},
+    # dicart/checkpoints/<category>.pt: `apeloop train --category C --epochs E ...` (the other options default)
+    "drawer": {"category": "drawer", "epochs": 45},
+    "laptop": {"category": "laptop", "epochs": 60},
 }
 """The options of the shipped checkpoints' training runs (README: the training commands)."""
 
@@ -169,6 +168,7 @@ LEGACY_TRAIN: dict[str, Any] = {
     "moments": False,
     "rot_weight": 0.0,
     "memory_points": 128,
+    "uniform_mix": 0.0,  # the default until the mixed noise
     "score_clean": False,
     "frame": "camera",
 }

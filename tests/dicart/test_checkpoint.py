@@ -55,12 +55,18 @@ def test_the_shipped_checkpoints_load_with_the_shipped_recipes(category: str) ->
     assert net.config.axis_frame == "parent" and net.config.n_parts == {"drawer": 4, "laptop": 2}[category]
 
 
-def test_the_laptop_checkpoint_predates_normals_moments_and_the_rotation_head() -> None:
-    raw = json.loads(torch.load(CHECKPOINT_DIR / "laptop.pt", weights_only=True)["config"])
-    assert not {"normals", "moments", "rot_weight", "memory_points"} & set(raw["train"])
-    ckpt = load_checkpoint(CHECKPOINT_DIR / "laptop.pt")
+def test_a_train_config_without_the_newer_keys_reads_as_the_code_that_wrote_it(tmp_path: Path) -> None:
+    """Checkpoints written before normals, moments, the rotation head, the mixed noise, the loss on
+    every position and the gravity frame read back with the values that code used."""
+    path = tmp_path / "old.pt"
+    blob = {
+        "state_dict": DICArtNet(SMALL, 100).state_dict(),
+        "config": json.dumps({"train": {"category": "laptop", "bins": 20}, "net": dataclasses.asdict(SMALL)}),
+    }
+    torch.save(blob, path)
+    ckpt = load_checkpoint(path)
     assert {k: getattr(ckpt.train, k) for k in LEGACY_TRAIN} == LEGACY_TRAIN
-    assert (ckpt.net.normals, ckpt.net.moments, ckpt.net.rot_head) == (False, False, False)
+    assert (ckpt.train.frame, ckpt.train.uniform_mix, ckpt.train.score_clean) == ("camera", 0.0, False)
 
 
 def test_a_net_config_without_an_axis_frame_is_an_old_camera_frame_one(tmp_path: Path) -> None:

@@ -40,9 +40,9 @@ def test_generation_is_sharded_resumable_and_consistent(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("category", ["laptop", "drawer"])
-def test_generation_writes_the_samples_written_before_the_reshape(category: str, tmp_path: Path) -> None:
+def test_generation_writes_the_reference_samples(category: str, tmp_path: Path) -> None:
     """The first two val samples (with and without depth noise), array for array, bit for bit,
-    as the code at 5aa7238 wrote them (see ``fixtures/README.md``)."""
+    as the reference holds them (see ``fixtures/README.md``)."""
     generate(GenConfig(category, "val", samples=2, shard_size=2, n_points=128), tmp_path, workers=1)
     got = load_dataset(tmp_path)
     with np.load(FIXTURES / "gen_data_reference.npz") as ref:

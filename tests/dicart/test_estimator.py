@@ -25,26 +25,28 @@ pytestmark = pytest.mark.unit
 GOALS = {"drawer": Goal("drawer_0", 0.15), "laptop": Goal("lid", 1.9)}
 
 
-def _obs(category: str, points: np.ndarray) -> Observation:
+def _obs(category: str, points: np.ndarray, extrinsics: np.ndarray | None = None) -> Observation:
+    e = np.eye(4) if extrinsics is None else extrinsics
     return Observation(
-        np.ones((4, 4), np.float32), np.ones((4, 4), bool), np.eye(3), np.eye(4), category, GOALS[category], points
+        np.ones((4, 4), np.float32), np.ones((4, 4), bool), np.eye(3), e, category, GOALS[category], points
     )
 
 
 @pytest.mark.usefixtures("one_thread")
 @pytest.mark.parametrize("category", ["laptop", "drawer"])
-def test_the_shipped_checkpoints_give_the_estimates_written_before_the_reshape(category: str) -> None:
-    """Same checkpoint, cloud and seed: the same estimate to the last bit, for the default
-    options and the ablations (see ``fixtures/README.md``)."""
+def test_the_shipped_checkpoints_give_the_reference_estimates(category: str) -> None:
+    """Same checkpoint, cloud, camera and seed: the same estimate to the last bit, for the default
+    options and the ablations (see ``fixtures/README.md``; ``regenerate_estimates.py`` wrote them)."""
     reference = json.loads((FIXTURES / "estimates_reference.json").read_text())
-    points = np.load(FIXTURES / "observations.npz")[category]
+    with np.load(FIXTURES / "observations.npz") as z:
+        points, extrinsics = z[category], z[f"{category}/extrinsics"]
     for key, want in reference.items():
         cat, options = key.split("|")
         if cat != category:
             continue
         est = DICArtEstimator(**json.loads(options))
         est.reset(0)
-        got = est.estimate(_obs(category, points)).to_dict()
+        got = est.estimate(_obs(category, points, extrinsics)).to_dict()
         got.pop("diagnostics")
         assert got == want, f"{key}: the estimate changed"
 
@@ -169,6 +171,27 @@ def test_the_estimator_is_seeded_and_kinematically_consistent(tiny_laptop_model:
     off = DICArtEstimator(checkpoint=str(tiny_laptop_model), steps=5, coupling="off")
     assert not np.allclose(off.estimate(obs).parts[1].pose, lid.pose)
     assert est.checkpoint_sha256.startswith(f"{tiny_laptop_model.name}=")
+
+
+def test_a_gravity_frame_model_turns_with_the_camera(tiny_laptop_model: Path) -> None:
+    """The model reads the cloud in the world's axes: the same scene seen by a camera turned by R
+    (points R p, extrinsics R E) gives the estimate turned by R, to float precision."""
+    from harness.contract.geometry import make_pose
+
+    rng = np.random.default_rng(2)
+    points = (rng.normal(size=(128, 3)) * 0.1 + [0, 0, 1]).astype(np.float64)
+    extrinsics = make_pose(_rot(3), [0.1, -0.2, 0.3])
+    turn = _rot(4)
+    est = DICArtEstimator(checkpoint=str(tiny_laptop_model), steps=5)
+    est.reset(0)
+    a = est.estimate(_obs("laptop", points.astype(np.float32), extrinsics))
+    est.reset(0)
+    b = est.estimate(_obs("laptop", (points @ turn.T).astype(np.float32), make_pose(turn, [0, 0, 0]) @ extrinsics))
+    for pa, pb in zip(a.parts, b.parts, strict=True):
+        np.testing.assert_allclose(pb.pose[:3, :3], turn @ pa.pose[:3, :3], atol=2e-4)
+        np.testing.assert_allclose(pb.pose[:3, 3], turn @ pa.pose[:3, 3], atol=2e-4)
+    np.testing.assert_allclose(b.joints[0].axis, turn @ a.joints[0].axis, atol=2e-4)
+    assert b.joints[0].state == pytest.approx(a.joints[0].state, abs=1e-3)
 
 
 def test_options_and_inputs_it_cannot_use_are_clear_errors(tiny_laptop_model: Path, tmp_path: Path) -> None:
