@@ -184,6 +184,12 @@ class DICArtEstimator(Estimator):
                 )
             net.eval()
             cfg = ckpt.train
+            if self.reverse == "flow" and not cfg.score_clean:
+                raise DICArtEstimatorError(
+                    f"dicart: {path} was trained without score_clean, so its predictions at decoded "
+                    "positions, which flow's routing reads, were never trained; use reverse=commit "
+                    "(what such checkpoints ran) or retrain"
+                )
             self._models[spec.name] = LoadedModel(
                 net,
                 cfg,

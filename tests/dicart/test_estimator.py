@@ -194,6 +194,19 @@ def test_a_gravity_frame_model_turns_with_the_camera(tiny_laptop_model: Path) ->
     assert b.joints[0].state == pytest.approx(a.joints[0].state, abs=1e-3)
 
 
+def test_flow_refuses_a_checkpoint_whose_decoded_positions_were_never_scored(
+    synthetic_laptop: Path, tmp_path: Path
+) -> None:
+    from dicart.checkpoint import TrainConfig
+    from dicart.trainer import train
+
+    old = TrainConfig("laptop", epochs=1, batch=4, val_samples=2, val_reverse_steps=2, score_clean=False)
+    path = train(old, synthetic_laptop, synthetic_laptop, tmp_path / "run", log=lambda _: None)
+    with pytest.raises(DICArtEstimatorError, match=r"trained without score_clean.*reverse=commit"):
+        DICArtEstimator(checkpoint=str(path)).prepare("laptop")
+    DICArtEstimator(checkpoint=str(path), reverse="commit").prepare("laptop")  # what it ran before
+
+
 def test_options_and_inputs_it_cannot_use_are_clear_errors(tiny_laptop_model: Path, tmp_path: Path) -> None:
     for bad, match in (({"reverse": "sideways"}, "reverse must be"), ({"coupling": "maybe"}, "coupling must be")):
         with pytest.raises(DICArtEstimatorError, match=match):
