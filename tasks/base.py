@@ -207,7 +207,9 @@ class ArticulatedTaskEnv(CameraTaskEnv):
             if joint not in names:
                 raise TaskError(f"{self.asset.instance_id}: joint {joint!r} of part {part!r} not in {names}")
             self._joint_index[part] = names.index(joint)
-        self._lower = np.array([float(j.get_limits()[0, 0]) for j in self.object.active_joints])
+        limits = np.array([j.get_limits()[0].cpu().numpy() for j in self.object.active_joints], dtype=np.float64)
+        self._lower = limits[:, 0].copy()
+        self._limits = limits - self._lower[:, None]  # (J, 2) in joint states (0 = closed)
         link_ids = {link.name: int(link.per_scene_id[0]) for link in self.object.links}
         self._label_of_id = {link_ids[self.asset.part_links[p]]: i for i, p in enumerate(self.asset.part_names)}
 
@@ -382,8 +384,7 @@ class ArticulatedTaskEnv(CameraTaskEnv):
     def unstable(self) -> bool:
         """The simulation blew up: a joint state not finite or past its limits (see
         :func:`tasks.placement.beyond_limits`). The episode then fails as ``sim_unstable``."""
-        lim = self.object.get_qlimits()[0].cpu().numpy().astype(np.float64) - self._lower[:, None]
-        return beyond_limits(self.joint_states(), lim)
+        return beyond_limits(self.joint_states(), self._limits)
 
     def compute_dense_reward(self, obs: Any, action: torch.Tensor, info: dict[str, Any]) -> torch.Tensor:
         return info["progress"].to(torch.float32)
