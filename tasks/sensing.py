@@ -27,7 +27,8 @@ camera entries of ``obs["sensor_data"]["depth_camera"]`` are, per mode:
 ``sensor_data``      ManiSkill's raw textures, untransformed (no noise, no part labels)
 ==================== ==========================================================================
 
-Every camera mode also carries ``agent``, ``extra`` and ``sensor_param`` (OpenCV
+Every camera mode also carries ``agent``, ``extra`` and ``sensor_param`` (OpenCV, pixel centres at
+integers:
 ``intrinsic_cv`` (3, 3), ``extrinsic_cv`` (3, 4) world-to-camera, OpenGL ``cam2world_gl``
 (4, 4)). Each depth observation draws from the same noise generator as :meth:`capture`.
 """
@@ -220,5 +221,10 @@ class CameraTaskEnv(BaseEnv):
         return obs
 
     def get_sensor_params(self) -> dict[str, dict[str, torch.Tensor]]:
-        # ManiSkill hands out its cached intrinsics tensor; observations must not share data.
-        return {name: {k: v.clone() for k, v in params.items()} for name, params in super().get_sensor_params().items()}
+        # ManiSkill hands out its cached intrinsics tensor; observations must not share data. Its
+        # intrinsic_cv puts pixel centres at half-integers: move them to OpenCV's integers, as
+        # camera_params() does, so both say the same.
+        out = {name: {k: v.clone() for k, v in params.items()} for name, params in super().get_sensor_params().items()}
+        if "intrinsic_cv" in out.get(CAMERA, {}):
+            out[CAMERA]["intrinsic_cv"][..., :2, 2] -= 0.5
+        return out
