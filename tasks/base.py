@@ -25,7 +25,7 @@ from mani_skill.sensors.camera import CameraConfig
 from mani_skill.utils import sapien_utils
 from mani_skill.utils.structs.types import SimConfig
 
-from harness.contract import ArticulationEstimate, CategorySpec, Goal, Joint, Observation, Part, RobotState
+from harness.contract import VIEWPOINTS, ArticulationEstimate, CategorySpec, Goal, Joint, Observation, Part, RobotState
 from harness.contract.geometry import FloatArray, invert_pose, pose_from_wxyz
 from tasks.assets.asset import Asset, ProceduralAsset
 from tasks.assets.build import to_sapien_pose
@@ -37,7 +37,7 @@ from tasks.noise import make_depth_noise
 from tasks.placement import beyond_limits, episode_instance, episode_object, seeded_rng
 from tasks.points import DEFAULT_POINTS, object_points, visible_ratios
 from tasks.sensing import CAMERA, CameraTaskEnv, Capture
-from tasks.viewpoints import VIEWPOINTS, WIDE_VIEWPOINT, CameraRig
+from tasks.viewpoints import WIDE_VIEWPOINT, CameraRig
 
 # The Panda stands on a pedestal 0.35 m below the table top, just off the table's near edge:
 # from there its hand points horizontally at handles 0.15-0.55 m above the table.

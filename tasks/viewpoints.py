@@ -66,5 +66,3 @@ class ViewSphere:
 
 
 WIDE_VIEWPOINT = ViewSphere()
-VIEWPOINTS = ("rig", "wide")
-"""``rig``: the task's fixed camera (default); ``wide``: :data:`WIDE_VIEWPOINT`."""

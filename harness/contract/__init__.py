@@ -1,7 +1,7 @@
 """The data contract every apeloop package speaks: numpy and scipy only, no import of any other
 apeloop package. See :mod:`harness.contract.types` for the frames and units."""
 
-from harness.contract.categories import DRAWER, LAPTOP, CategorySpec
+from harness.contract.categories import DRAWER, LAPTOP, VIEWPOINTS, CategorySpec
 from harness.contract.errors import ApeloopError, ContractError
 from harness.contract.estimator import Estimator, EstimatorError
 from harness.contract.policy import Outcome, Policy, PolicyError
@@ -35,6 +35,7 @@ __all__ = [
     "LAPTOP",
     "POLICIES",
     "TASKS",
+    "VIEWPOINTS",
     "ApeloopError",
     "ArticulationEstimate",
     "CategorySpec",

@@ -81,3 +81,8 @@ LAPTOP = CategorySpec(
     success_rule="the lid angle reached >= 110 degrees",
 )
 """A laptop base and its lid on a hinge along the base's back edge; 0 rad = closed."""
+
+VIEWPOINTS = ("rig", "wide")
+"""Camera presets of apeloop's tasks (``viewpoint=``): ``rig``, a camera fixed to the robot's table
+(the closed-loop default), and ``wide``, viewpoints drawn around the object (for estimator
+benchmarks); one list for the tasks and the harness's run configuration."""

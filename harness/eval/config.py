@@ -7,6 +7,7 @@ import difflib
 import re
 from typing import Any
 
+from harness.contract.categories import VIEWPOINTS
 from harness.contract.errors import ApeloopError
 from harness.contract.registry import POLICIES, TASKS
 
@@ -111,9 +112,6 @@ class EvalConfig:
             raise RunError(f"configuration has unknown keys {unknown}; known: {sorted(fields)}")
         return cls(**d)
 
-
-VIEWPOINTS = ("rig", "wide")
-"""Camera presets of apeloop's tasks (``viewpoint`` of :class:`tasks.base.ArticulatedTaskEnv`)."""
 
 RESUMABLE_FIELDS = ("episodes", "episode_timeout", "estimator_timeout", "estimator_python")
 """Configuration a run may change when it resumes: more episodes, other fault limits."""
