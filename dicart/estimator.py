@@ -76,7 +76,7 @@ def to_estimate(
         The parts (root first) and the joints, in the category's order.
     """
     kin = {k: v.mean(axis=0) for k, v in kin.items()}  # (J, ...) averaged over hypotheses
-    names, kind = spec.parts, spec.joint_type
+    names, kind = spec.layout(rot.shape[1] - 1), spec.joint_type
     poses = [make_pose(chordal_mean(rot[:, p]), trans[:, p].mean(axis=0) + centroid) for p in range(len(names))]
     joints, parts = [], [Part(names[0], poses[0], kin["extents"][0])]
     for j, child in enumerate(names[1:]):
@@ -178,9 +178,10 @@ class DICArtEstimator(Estimator):
                 raise DICArtEstimatorError(
                     f"dicart: {exc}; train one with `apeloop train --category {spec.name}`"
                 ) from exc
-            if net.config.n_parts != len(spec.parts):
+            if net.config.n_parts - 1 not in spec.child_counts:
                 raise DICArtEstimatorError(
-                    f"dicart: {path} estimates {net.config.n_parts} parts, a {spec.name} has {len(spec.parts)}"
+                    f"dicart: {path} estimates {net.config.n_parts} parts, no layout of a {spec.name} "
+                    f"(1 + {spec.counts})"
                 )
             net.eval()
             cfg = ckpt.train

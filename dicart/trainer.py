@@ -180,8 +180,9 @@ def load_training_data(
         raise DataError(f"{train_dir} holds {meta.get('category')!r} samples, the run trains a {spec.name!r} model")
     raw_val = load_dataset(val_dir)
     for directory, d in ((train_dir, raw), (val_dir, raw_val)):
-        if d["poses"].shape[1] != len(spec.parts):
-            raise DataError(f"{directory}: samples of {d['poses'].shape[1]} parts, a {spec.name} has {len(spec.parts)}")
+        n, n_train = d["poses"].shape[1], raw["poses"].shape[1]
+        if n - 1 not in spec.child_counts or n != n_train:
+            raise DataError(f"{directory}: {n}-part samples; a {spec.name} has 1 + {spec.counts}, train {n_train}")
         if config.frame != "camera" and "extrinsics" not in d:  # data written before gen-data stored them
             raise DataError(f"{directory}: no camera extrinsics for the {config.frame!r} frame; rerun gen-data")
     raw, raw_val = to_model_frame(raw, config.frame), to_model_frame(raw_val, config.frame)
@@ -189,11 +190,11 @@ def load_training_data(
     return TrainingData(train, prepare(raw_val, spec.joint_type, tok, config.normals), meta)
 
 
-def build_network(config: TrainConfig, spec: CategorySpec) -> DICArtNet:
-    """A fresh network for the run; seeds torch's global RNG with ``config.seed`` first, so the
-    initial weights are a function of the configuration."""
+def build_network(config: TrainConfig, n_parts: int) -> DICArtNet:
+    """A fresh network of ``n_parts`` parts (the data's layout) for the run; seeds torch's global
+    RNG with ``config.seed`` first, so the initial weights are a function of the configuration."""
     torch.manual_seed(config.seed)
-    return DICArtNet(config.net_config(len(spec.parts)), config.steps)
+    return DICArtNet(config.net_config(n_parts), config.steps)
 
 
 def learning_rate(config: TrainConfig, epoch: int, batch: int, batches_per_epoch: int) -> float:
@@ -326,13 +327,8 @@ def save_epoch(
     """Write ``OUT/last.pt`` and ``OUT/model.pt``, then append ``entry`` (its epoch's log line) to
     ``OUT/log.jsonl``: in this order, so a logged epoch is always a saved one."""
     state = net.state_dict()
-    save_checkpoint(
-        out / "last.pt",
-        state,
-        config,
-        net.config,
-        {"optimizer": opt.state_dict(), "epoch": torch.tensor(entry["epoch"]), **record},
-    )
+    extra = {"optimizer": opt.state_dict(), "epoch": torch.tensor(entry["epoch"]), **record}
+    save_checkpoint(out / "last.pt", state, config, net.config, extra)
     save_checkpoint(out / "model.pt", state, config, net.config, record)
     with (out / "log.jsonl").open("a") as fh:
         fh.write(json.dumps(entry) + "\n")
@@ -354,9 +350,8 @@ def plot_curves(out: Path) -> Path:
         for key in sorted(k for k in log[-1] if k.startswith(prefix)):
             ax.plot(epochs, [e.get(key, np.nan) for e in log], label=key)
         ax.set_ylabel(f"validation median ({unit})")
-    axes[1].set_yscale("log")
-    axes[2].set_yscale("log")
     for ax in axes:
+        ax.set_yscale("log" if ax is not axes[0] else "linear")
         ax.set_xlabel("epoch")
         ax.legend(fontsize=7)
     fig.tight_layout()
@@ -380,7 +375,7 @@ def train(config: TrainConfig, train_dir: Path, val_dir: Path, out: Path, log: C
     diffusion = DiscreteDiffusion(config.bins, config.steps, config.uniform_mix)
     data = load_training_data(config, spec, train_dir, val_dir, tok)
     out.mkdir(parents=True, exist_ok=True)
-    net = build_network(config, spec)
+    net = build_network(config, int(data.train["rot"].shape[1]))
     opt: torch.optim.Optimizer = torch.optim.Adam(net.parameters(), lr=config.lr)
     start = 0
     resumed = resume(out, config, log)

@@ -34,7 +34,7 @@ from tasks.assets.splits import SPLIT_SIZE, make_instance
 from tasks.assets.urdf import UrdfAsset
 from tasks.errors import TaskError
 from tasks.noise import make_depth_noise
-from tasks.placement import beyond_limits, episode_instance, episode_object, seeded_rng
+from tasks.placement import beyond_limits, centre_on_part, episode_instance, episode_object, seeded_rng
 from tasks.points import DEFAULT_POINTS, object_points, visible_ratios
 from tasks.sensing import CAMERA, CameraTaskEnv, Capture
 from tasks.viewpoints import WIDE_VIEWPOINT, CameraRig
@@ -241,15 +241,16 @@ class ArticulatedTaskEnv(CameraTaskEnv):
         rng = self._seeded_rng(1)
         with torch.device(self.device):
             root = self._sample_object_pose(rng)  # the root *part* frame
-            root_link = root @ invert_pose(self.asset.part_offsets[self.asset.part_names[0]])
-            self.object.set_root_pose(to_sapien_pose(root_link))
             qpos = self._lower.copy()
             for part, state in self._sample_joint_states(rng).items():
                 qpos[self._joint_index[part]] += state
+            self.target_part = self._sample_target(rng)
+            root = centre_on_part(root, self.asset.closed_poses[self.target_part])
+            root_link = root @ invert_pose(self.asset.part_offsets[self.asset.part_names[0]])
+            self.object.set_root_pose(to_sapien_pose(root_link))
             self.object.set_qpos(torch.tensor(qpos[None], dtype=torch.float32))
             self.object.set_qvel(torch.zeros((1, len(qpos))))
             self._initial_state = qpos - self._lower
-            self.target_part = self._sample_target(rng)
             noise = rng.normal(0.0, self.robot_init_qpos_noise, size=9) * np.r_[np.ones(7), 0, 0]
             self.agent.reset(torch.tensor((PANDA_REST + noise)[None], dtype=torch.float32))
             self.agent.robot.set_pose(sapien.Pose(p=ROBOT_BASE.tolist()))

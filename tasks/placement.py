@@ -48,3 +48,16 @@ def beyond_limits(states: np.ndarray, limits: np.ndarray, share: float = 0.05, a
         return True
     tol = np.maximum(share * (limits[:, 1] - limits[:, 0]), at_least)
     return bool(np.any(states < limits[:, 0] - tol) or np.any(states > limits[:, 1] + tol))
+
+
+def centre_on_part(root: FloatArray, part_in_root: FloatArray) -> FloatArray:
+    """The root pose moved along its own y so that a part (its closed pose in the root frame,
+    ``part_in_root``) stands where the root's centre was placed across the robot's view: the
+    target drawer of a cabinet whose drawers sit to one side comes within reach as a centred
+    one does. The identity for a part centred within a nanometre, as every procedural part is."""
+    y = float(part_in_root[1, 3])
+    if abs(y) < 1e-9:
+        return root
+    shift = np.eye(4)
+    shift[1, 3] = -y
+    return root @ shift

@@ -112,15 +112,16 @@ class MeanPoseEstimator(Estimator):
             stats = json.loads(path.read_text())
             ok = (
                 stats["category"] == category
-                and len(stats["parts"]) == len(spec.parts)
-                and len(stats["joints"]) == len(spec.children)
+                and len(stats["parts"]) - 1 in spec.child_counts
+                and len(stats["joints"]) == len(stats["parts"]) - 1
             )
         except (OSError, ValueError, KeyError, TypeError) as exc:
             raise EstimatorError(f"mean-pose: cannot read statistics {path}: {exc}") from exc
         if not ok:
             raise EstimatorError(
                 f"mean-pose: {path} holds statistics of a {stats.get('category')!r} with "
-                f"{len(stats.get('parts', []))} parts, not of a {category!r} with {len(spec.parts)}; "
+                f"{len(stats.get('parts', []))} parts, not a layout of a {category!r} "
+                f"(1 + {spec.counts} parts); "
                 f"write them with `apeloop fit-mean-pose --category {category}`"
             )
         self._loaded[category] = stats
@@ -134,7 +135,7 @@ class MeanPoseEstimator(Estimator):
         centroid = np.asarray(obs.points, dtype=np.float64).mean(axis=0)
         parts = tuple(
             Part(name, make_pose(np.array(p["rotation"]), centroid + np.array(p["offset"])), np.array(p["extents"]))
-            for name, p in zip(spec.parts, stats["parts"], strict=True)
+            for name, p in zip(spec.layout(len(stats["parts"]) - 1), stats["parts"], strict=True)
         )
         joints = tuple(
             Joint(
@@ -146,6 +147,6 @@ class MeanPoseEstimator(Estimator):
                 float(j["state"]),
                 np.array(spec.joint_limits),
             )
-            for child, j in zip(spec.children, stats["joints"], strict=True)
+            for child, j in zip(spec.layout(len(stats["joints"]))[1:], stats["joints"], strict=True)
         )
         return ArticulationEstimate(obs.category, parts, joints)

@@ -23,6 +23,7 @@ class Asset(Protocol):
         extents: (3,) half-sizes of every part's amodal box.
         child_joints: Simulator joint name that moves each child part.
         handles: Grasp annotation of every child part, in the part frame.
+        closed_poses: (4, 4) every part's frame in the root part's frame with every joint closed.
     """
 
     @property
@@ -48,6 +49,9 @@ class Asset(Protocol):
 
     @property
     def handles(self) -> dict[str, Handle]: ...
+
+    @property
+    def closed_poses(self) -> dict[str, FloatArray]: ...
 
     def build(self, scene: Any, name: str) -> Any:
         """Add the articulation to a ManiSkill scene; returns it."""
@@ -91,6 +95,14 @@ class ProceduralAsset:
     @property
     def handles(self) -> dict[str, Handle]:
         return self.spec.handles
+
+    @property
+    def closed_poses(self) -> dict[str, FloatArray]:
+        # Every procedural child hangs from the root (its link frame is the part frame).
+        out = {self.spec.part_names[0]: np.eye(4)}
+        for j in self.spec.joints:
+            out[j.child] = j.pose_in_parent @ np.linalg.inv(j.pose_in_child)
+        return out
 
     def build(self, scene: Any, name: str) -> Any:
         return build_articulation(scene, self.spec, name)

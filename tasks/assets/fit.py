@@ -13,7 +13,7 @@ from tasks.assets.urdf_tree import UrdfError
 
 def check_fit(asset: UrdfAsset, category: CategorySpec, success_amount: float | None, where: object) -> UrdfAsset:
     """Refuse an asset (``where`` names it) that cannot run in ``category``'s task: of another
-    category, with other parts than the category's, or with a part that opens less than
+    category, with parts that are not a layout of the category (:meth:`CategorySpec.layout`), or with a part that opens less than
     ``success_amount`` (m or rad; default the category's) even at its smallest scale.
 
     Returns:
@@ -36,16 +36,10 @@ def fit_problem(asset: UrdfAsset, category: CategorySpec, success_amount: float,
             f"{where}: the asset is a {asset.category!r} ('category' of its mapping file); "
             f"{category.task_id} needs a {category.name!r}"
         )
-    if asset.part_names == category.parts:
+    layout = category.layout_problem(asset.part_names)
+    if layout is None:
         return reach_problem(asset, success_amount, category.task_id)
-    message = f"{where}: {category.task_id} needs the parts {', '.join(category.parts)}; the mapping names {', '.join(asset.part_names)}"
-    if len(asset.part_names) != len(category.parts):
-        message += (
-            f" ({len(asset.part_names) - 1} movable part(s), where the {category.name} category has exactly "
-            f"{len(category.children)}: this object cannot run in {category.task_id} until the category allows "
-            "another number)"
-        )
-    return message
+    return f"{where}: {category.task_id} cannot run it: {layout} (part names and order: docs/parts.md)"
 
 
 def reach_problem(asset: UrdfAsset, success_amount: float, task_id: str) -> str | None:

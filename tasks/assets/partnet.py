@@ -23,8 +23,8 @@
   these at the closed state, as the procedural assets' are.
 - **Drawer order**: top to bottom, then left to right as seen from the front (ascending
   canonical y); drawers whose centres lie within half a drawer's height form one row.
-- **Scale**: a range that makes the object as large as real ones (:data:`SIZES`).
-- **Joint dynamics**: :data:`JOINT_DYNAMICS` for every target (the dataset's joints have none).
+- **Scale**: a range that makes the object as large as real ones (:mod:`tasks.assets.sizing`).
+- **Joint dynamics**: :data:`~tasks.assets.sizing.JOINT_DYNAMICS` for every target (the dataset's joints have none).
 - **Handles**: a target's visuals named ``handle-<id>`` where ``mobility_v2.json`` calls part
   ``<id>`` a handle; see :func:`handle_from_points`.
 """
@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from tasks.assets.sizing import JOINT_DYNAMICS, SIZES, scale_range
 from tasks.assets.spec import FloatArray, Handle
 from tasks.assets.urdf import MAPPING_FILE, UrdfAsset, UrdfError, asset_from_spec
 from tasks.assets.urdf_tree import Joint, UrdfTree, _geometry_points, _origin
@@ -45,23 +46,6 @@ from tasks.errors import TaskError
 
 MODEL_CATEGORIES: dict[str, str] = {"Laptop": "laptop", "StorageFurniture": "drawer"}
 """``meta.json`` ``model_cat`` -> apeloop category."""
-SIZES: dict[str, tuple[str, int, tuple[float, float]]] = {
-    # Real laptops are 0.30-0.40 m wide (13 to 17 inch); PartNet-Mobility's are about 1.1-1.5.
-    "laptop": ("width", 1, (0.30, 0.40)),
-    # Kitchen base and wall cabinets are 0.5-0.9 m tall; PartNet-Mobility's about 1.2-1.3 m. The
-    # Panda reaches handles up to about 0.55 m above the table, so tall ones lose top drawers.
-    "drawer": ("height", 2, (0.50, 0.90)),
-}
-"""Per category: the measure, its canonical axis on the root part, and its real range, m."""
-JOINT_DYNAMICS: dict[str, dict[str, float]] = {
-    # A lid of 0.5-2 kg (density 1000 at the laptop scales) held by friction 1.0 stays within
-    # 0.5 deg of 30-100 deg for 2 s; 0.5 lets it sag 6 deg from 30 and none of these dataset
-    # hinges hold it at all (friction 0 shuts it). The procedural laptops use 0.3-0.8 and 0.5-1.5.
-    "laptop": {"friction": 1.0, "damping": 1.0},
-    # The procedural drawers' middle values (friction 0-0.05, damping 1-8 N s/m).
-    "drawer": {"friction": 0.02, "damping": 3.0},
-}
-"""Per category: the friction and damping written for every target joint."""
 TARGET_LABELS: dict[str, tuple[str, ...]] = {"laptop": ("screen", "lid", "display"), "drawer": ("drawer",)}
 TARGET_JOINTS: dict[str, str] = {"laptop": "revolute", "drawer": "prismatic"}
 ROOT_PART: dict[str, str] = {"laptop": "base", "drawer": "body"}
@@ -337,7 +321,9 @@ def infer_mapping(directory: str | Path, category: str | None = None) -> tuple[d
         warnings.append("the lid does not lie flat at its closed limit: is the hinge's range the dataset's?")
     measure, axis, (lo, hi) = SIZES[cat]
     raw = 2 * float(half[axis])
-    spec["scale"] = [float(f"{lo / raw:.4g}"), float(f"{hi / raw:.4g}")]
+    tops = [float(half[2] + asset.closed_poses[p][2, 3]) for p in asset.part_names[1:]]
+    (s_lo, s_hi), reach_note = scale_range(cat, raw, max(tops))
+    spec["scale"] = [float(f"{s_lo:.4g}"), float(f"{s_hi:.4g}")]
     spec["joint_dynamics"] = {p: dict(JOINT_DYNAMICS[cat]) for p in asset.part_names[1:]}
     spec["handles"] = {
         p: {
@@ -360,7 +346,7 @@ def infer_mapping(directory: str | Path, category: str | None = None) -> tuple[d
         "id": d.name,
         "model_cat": model_cat,
         "labels": {link: " ".join(semantics.get(link, ("?", "?"))) for link in tree.links if link in semantics},
-        "scale_from": f"{measure} {raw:.4g} in the URDF; real ones {lo:.2f}-{hi:.2f} m",
+        "scale_from": f"{measure} {raw:.4g} in the URDF; real ones {lo:.2f}-{hi:.2f} m{reach_note}",
     }
     return spec, warnings
 

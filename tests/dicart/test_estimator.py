@@ -77,7 +77,7 @@ def test_prismatic_coupling_and_coupling_off_give_the_documented_child_poses() -
     kin = _drawer_heads()
     t_body = centroid + trans[0, 0]
     parts, joints = to_estimate(DRAWER, rot, trans, kin, centroid, "parent", "on")
-    assert [p.name for p in parts] == list(DRAWER.parts)
+    assert [p.name for p in parts] == list(DRAWER.layout(3))
     np.testing.assert_allclose(parts[0].pose[:3, :3], r_body, atol=1e-12)
     np.testing.assert_allclose(parts[0].pose[:3, 3], t_body, atol=1e-12)
     for j, (part, joint) in enumerate(zip(parts[1:], joints, strict=True)):

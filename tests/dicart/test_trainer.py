@@ -148,7 +148,7 @@ def test_bad_training_data_is_a_clear_error(synthetic_laptop: Path, synthetic_dr
         train(TrainConfig("laptop", **TINY), tmp_path / "empty", synthetic_laptop, tmp_path, log=_quiet)
     unlabelled = write_dataset(tmp_path / "unlabelled", "drawer", 8)
     (unlabelled / "dataset.json").unlink()  # no category to check: the part count still is
-    with pytest.raises(DataError, match="samples of 4 parts, a laptop has 2"):
+    with pytest.raises(DataError, match=r"4-part samples; a laptop has 1 \+ 1, train 4"):
         train(TrainConfig("laptop", **TINY), unlabelled, synthetic_laptop, tmp_path, log=_quiet)
     with pytest.raises(ConfigError, match="unknown category 'chair'; choose one of"):
         train(TrainConfig("chair", **TINY), synthetic_laptop, synthetic_laptop, tmp_path, log=_quiet)

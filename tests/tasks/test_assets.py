@@ -100,6 +100,6 @@ def test_parameter_ranges_vary() -> None:
 def test_procedural_instances_have_their_categorys_parts(category: CategorySpec) -> None:
     for index in range(5):
         asset = ProceduralAsset(make_instance(category.name, "test", index))
-        assert asset.category == category.name and asset.part_names == category.parts
-        assert set(asset.child_joints) == set(category.children)
+        assert asset.category == category.name and category.layout_problem(asset.part_names) is None
+        assert set(asset.child_joints) == set(asset.part_names[1:])
         assert {j.type for j in asset.spec.joints} == {category.joint_type}

@@ -151,7 +151,7 @@ def test_category_is_the_contracts(task_env: Any) -> None:
     task_env.reset(seed=10)
     assert CATEGORIES.get(base.category.name) is base.category
     assert base.spec is not None and base.spec.id == base.category.task_id
-    assert base.asset.part_names == base.category.parts
+    assert base.category.layout_problem(base.asset.part_names) is None
     assert base.success_amount == base.category.success_amount
     assert {j.type for j in base.ground_truth().joints} == {base.category.joint_type}
     assert base.instance_id == base.asset.instance_id and base.instance_id.startswith(f"{base.category.name}/test/")

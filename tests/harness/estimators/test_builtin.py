@@ -79,8 +79,14 @@ def test_only_privileged_estimators_can_receive_ground_truth() -> None:
 
 def test_dummy_is_valid_and_uninformed() -> None:
     est = DummyEstimator().estimate(_obs())
-    assert [p.name for p in est.parts] == ["body", "drawer_0", "drawer_1", "drawer_2"]
-    assert [j.type for j in est.joints] == ["prismatic"] * 3
+    assert [p.name for p in est.parts] == [
+        "body",
+        "drawer_0",
+        "drawer_1",
+        "drawer_2",
+        "drawer_3",
+    ]  # the most a drawer has
+    assert [j.type for j in est.joints] == ["prismatic"] * 4
     np.testing.assert_allclose(est.parts[0].pose[:3, 3], _obs().points.mean(axis=0), atol=1e-6)
     np.testing.assert_allclose(est.parts[0].pose[:3, :3], np.eye(3))
     obs = _obs()

@@ -87,7 +87,9 @@ def test_bad_statistics_are_refused_before_any_episode(tmp_path: Path) -> None:
     stats = fit("laptop", d["points"], d["poses"], d["extents"], d["axes"], d["pivots"], d["states"])
     path = tmp_path / "s.json"
     path.write_text(json.dumps(stats))
-    with pytest.raises(EstimatorError, match="not of a 'drawer' with 4"):
+    with pytest.raises(
+        EstimatorError, match=r"of a 'laptop' with 2 parts, not a layout of a 'drawer' \(1 \+ 1 to 4 parts\)"
+    ):
         MeanPoseEstimator(stats=str(path)).prepare("drawer")
     with pytest.raises(EstimatorError, match=r"cannot read statistics .*missing\.json"):
         MeanPoseEstimator(stats=str(tmp_path / "missing.json")).prepare("laptop")
@@ -104,6 +106,6 @@ def test_bad_statistics_are_refused_before_any_episode(tmp_path: Path) -> None:
 def test_the_shipped_statistics_load_for_every_category(category: str) -> None:
     stats = json.loads((STATS_DIR / f"{category}.json").read_text())
     spec = CATEGORIES.get(category)
-    assert stats["category"] == category and len(stats["parts"]) == len(spec.parts)
+    assert stats["category"] == category and len(stats["parts"]) - 1 in spec.child_counts
     assert stats["data"]["split"] == "train" and stats["samples"] >= 1000
     MeanPoseEstimator().prepare(category)

@@ -13,7 +13,8 @@ import pytest
 from harness.contract import LAPTOP
 from harness.contract.geometry import rpy_matrix
 from tasks import cli
-from tasks.assets.partnet import JOINT_DYNAMICS, SIZES, import_asset, infer_mapping, read_category
+from tasks.assets.partnet import import_asset, infer_mapping, read_category
+from tasks.assets.sizing import DRAWER_REACH, JOINT_DYNAMICS, SIZES, scale_range
 from tasks.assets.urdf import load_urdf_asset
 from tasks.assets.urdf_tree import UrdfError, UrdfTree, matrix_rpy
 from tasks.errors import TaskError
@@ -163,10 +164,30 @@ def test_an_unreachable_drawer_is_refused_after_scaling(tmp_path: Path) -> None:
     OpenDrawerEnv.check_asset(_imported(d, scale=0.5))
 
 
-def test_a_cabinet_with_one_drawer_is_refused_saying_why(tmp_path: Path) -> None:
-    d = _imported(write_cabinet(tmp_path / "one", drawers={"link_1": (0.0, 0.2, 11)}))
-    with pytest.raises(UrdfError, match=r"needs the parts body, drawer_0, drawer_1, drawer_2.*has exactly 3"):
-        OpenDrawerEnv.check_asset(d)
+FIVE_DRAWERS = {
+    f"link_{i}": (x, y, 10 + i)
+    for i, (x, y) in zip(
+        (1, 2, 3, 5, 6), ((-0.24, 0.3), (0.24, 0.3), (-0.24, 0.0), (0.24, 0.0), (0.0, -0.3)), strict=True
+    )
+}
+
+
+def test_cabinets_of_one_to_four_drawers_run_and_five_are_refused_saying_why(tmp_path: Path) -> None:
+    one = load_urdf_asset(_imported(write_cabinet(tmp_path / "one", drawers={"link_1": (0.0, 0.2, 11)})))
+    assert one.part_names == ("body", "drawer_0")
+    OpenDrawerEnv.check_asset(_imported(write_cabinet(tmp_path / "one")))
+    five = _imported(write_cabinet(tmp_path / "five", drawers=FIVE_DRAWERS))
+    # named top to bottom, then left to right as seen from the front (mesh -x is the viewer's left)
+    assert json.loads((five / "apeloop.json").read_text())["parts"] == {
+        "body": "link_4",
+        "drawer_0": "link_1",
+        "drawer_1": "link_2",
+        "drawer_2": "link_3",
+        "drawer_3": "link_5",
+        "drawer_4": "link_6",
+    }
+    with pytest.raises(UrdfError, match=r"cannot run it: a drawer has 1 to 4 movable part\(s\), these parts name 5"):
+        OpenDrawerEnv.check_asset(five)
 
 
 def test_unknown_categories_are_refused_naming_the_accepted_ones(tmp_path: Path) -> None:
@@ -263,8 +284,8 @@ def test_the_import_command_writes_prints_and_checks(tmp_path: Path, capsys: pyt
     assert _run(["asset", "import", str(d), "--force", "--category", "drawer"]) == 0
     assert _run(["asset", "check", str(d)]) == 0
     assert "drawer_1  link_2" in capsys.readouterr().out
-    one = write_cabinet(tmp_path / "one", drawers={"link_1": (0.0, 0.2, 11)})
-    assert _run(["asset", "import", str(one)]) == 1
+    five = write_cabinet(tmp_path / "five", drawers=FIVE_DRAWERS)
+    assert _run(["asset", "import", str(five)]) == 1
     assert "OpenDrawer-v2 refuses it" in capsys.readouterr().out
 
 
@@ -274,3 +295,12 @@ def test_import_out_writes_elsewhere(tmp_path: Path) -> None:
     assert path == tmp_path / "elsewhere.json" and json.loads(path.read_text()) == spec
     assert not (d / "apeloop.json").exists()
     assert load_urdf_asset(d, path).part_names == ("base", "lid")
+
+
+def test_scale_ranges_are_real_sizes_cut_to_the_robots_reach() -> None:
+    assert scale_range("laptop", 1.25, 0.3) == ((0.30 / 1.25, 0.40 / 1.25), "")
+    lo, hi = SIZES["drawer"][2]
+    assert scale_range("drawer", 1.0, 0.5) == ((lo, hi), "")  # a top drawer at 0.45 m at most: within reach
+    (s_lo, s_hi), note = scale_range("drawer", 1.2, 1.1)  # a tall cabinet's top drawer near its top
+    assert s_lo == pytest.approx(lo / 1.2) and s_hi == pytest.approx(DRAWER_REACH / 1.1) and "Panda's reach" in note
+    assert s_lo < s_hi < hi / 1.2

@@ -12,8 +12,9 @@ import pytest
 
 from harness.contract import DRAWER, LAPTOP, ArticulationEstimate
 from harness.contract.geometry import invert_pose
-from tasks.assets.partnet import SIZES, import_asset
-from tasks.assets.urdf import UrdfError, load_urdf_asset
+from tasks.assets.partnet import import_asset
+from tasks.assets.sizing import DRAWER_REACH, SIZES
+from tasks.assets.urdf import load_urdf_asset
 from tasks.open_drawer import OpenDrawerEnv
 from tests.tasks.assets.partnet_fixture import DEV_ASSETS, dev_objects, link_copy, write_laptop
 
@@ -102,9 +103,7 @@ def test_dev_laptops_stand_upright_and_hold_their_lid(source: Path, tmp_path: Pa
 @pytest.mark.parametrize("source", CABINETS, ids=[p.name for p in CABINETS])
 def test_dev_cabinets_import_with_their_drawers_along_the_body_x(source: Path, tmp_path: Path) -> None:
     d = _imported(source, tmp_path)
-    with pytest.raises(UrdfError, match=r"the drawer category has exactly 3"):
-        OpenDrawerEnv.check_asset(d)
-    # The task refuses it by path; built from the asset itself it shows the frames.
+    OpenDrawerEnv.check_asset(d)  # one drawer and doors: a layout of the drawer category
     asset = load_urdf_asset(d)
     assert asset.kept_closed and all(p.startswith("drawer_") for p in asset.part_names[1:])
     env = gym.make(DRAWER.task_id, obs_mode="none", asset=asset)
@@ -119,4 +118,9 @@ def test_dev_cabinets_import_with_their_drawers_along_the_body_x(source: Path, t
         np.testing.assert_allclose(body.pose[:3, :3].T @ joint.axis, [1, 0, 0], atol=1e-3)
         np.testing.assert_allclose(body.pose[:3, :3].T @ part.pose[:3, :3], np.eye(3), atol=1e-3)
         assert joint.limits[1] >= DRAWER.success_amount
+    for scale in asset.scale_range or ():  # the top drawer stays within the Panda's reach
+        top = asset.at_scale(scale)
+        assert (
+            max(top.extents["body"][2] + top.closed_poses[p][2, 3] for p in top.part_names[1:]) <= DRAWER_REACH + 1e-3
+        )
     env.close()
