@@ -5,8 +5,9 @@ ground truth. It plans a whole episode up front as joint-space segments solved w
 (:meth:`GraspPullPolicy.start`), then plays them one control step at a time
 (:meth:`GraspPullPolicy.act`):
 
-- **prismatic** (drawers): the handle is taken to be centred on the +x face of the part's
-  amodal box. Approach along the face normal from ``pregrasp_distance`` in 1 cm steps with the
+- **prismatic** (drawers): the handle is looked for in the observed points on the estimated
+  drawer's front (:mod:`policies.handles`); where none is seen, it is taken to be centred on the
+  +x face of the part's amodal box. Approach along the face normal from ``pregrasp_distance`` in 1 cm steps with the
   gripper half open, close on the bar, pull along the estimated joint axis. The approach may
   tilt downwards (0, 15, 30, 45 degrees, first that IK solves) and the hand may roll 180 deg.
 - **revolute** (laptop lids): the closed fingers touch the lid's inner face near its free edge
@@ -34,8 +35,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from harness.contract import ArticulationEstimate, Goal, Outcome, Policy, PolicyError, RobotState
+from harness.contract import ArticulationEstimate, Goal, Observation, Outcome, Policy, PolicyError, RobotState
 from harness.contract.geometry import FloatArray, axis_angle_matrix, invert_pose, make_pose
+from policies.handles import find_handle
 from policies.ik import PandaIk
 
 FAILURE_CLASSES: tuple[str, ...] = ("no_ik_solution", "collision", "missed_grasp", "grasp_slipped", "timeout")
@@ -68,6 +70,7 @@ class PolicyConfig:
     pull_steps: int = 3  # steps per pull/arc waypoint
     ik_pos_tol: float = 2e-3
     ik_rot_tol: float = 3e-2
+    look_for_handle: bool = True  # find the handle in the observed points (False: the box's face centre)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,6 +100,7 @@ class Plan:
     grasp_point: FloatArray
     strategy: str
     tilt_deg: float
+    handle: dict[str, Any] = dataclasses.field(default_factory=dict)
 
     def waypoints(self) -> FloatArray:
         """(S, 3) planned TCP positions, world frame."""
@@ -126,12 +130,18 @@ class GraspPullPolicy(Policy):
         self.config = dataclasses.replace(config or PolicyConfig(), **overrides)
         self.ik = PandaIk(posture_cost=1e-4)
         self._plan: Plan | None = None
+        self._points: FloatArray | None = None
+
+    def observe(self, observation: Observation) -> None:
+        """Keep the observation's points (world frame) to look for the handle in."""
+        self._points = observation.world_points()
 
     # ------------------------------------------------------------------ the Policy protocol
     def start(self, estimate: ArticulationEstimate, goal: Goal, robot: RobotState) -> dict[str, Any]:
         """Plan the episode (see :meth:`plan`); returns the plan for the record."""
         self._plan = None
         plan = self.plan(estimate, goal.target_part, robot.arm, robot.base_pose)
+        self._points = None  # one observation per episode
         self._plan, self._seg, self._left, self._done = plan, -1, 0, False
         self._grasp_error: float | None = None
         self._gap_after_grasp: float | None = None
@@ -141,6 +151,7 @@ class GraspPullPolicy(Policy):
             "tilt_deg": plan.tilt_deg,
             "grasp_point": plan.grasp_point.tolist(),
             "waypoints": plan.waypoints().tolist(),
+            **({"handle": plan.handle} if plan.handle else {}),
         }
 
     def act(self, robot: RobotState) -> NDArray[np.float32] | None:
@@ -232,7 +243,18 @@ class GraspPullPolicy(Policy):
         c = self.config
         part, joint = est.part(target), est.joint_of(target)
         n = part.pose[:3, 0]
-        grasp = part.pose[:3, 3] + n * (part.extents[0] - c.handle_depth)
+        front = part.pose[:3, 3] + n * part.extents[0]
+        seen = (
+            find_handle(self._points, part.pose, part.extents)
+            if c.look_for_handle and self._points is not None
+            else None
+        )
+        grasp = (front if seen is None else seen.grasp) - n * c.handle_depth
+        handle: dict[str, Any] = {}
+        if c.look_for_handle:
+            handle = {"seen": seen is not None, "points": 0 if seen is None else seen.points}
+            if seen is not None:
+                handle["moved_from_face_centre_m"] = float(np.linalg.norm(seen.grasp - front))
         up = np.array([0.0, 0.0, 1.0])
         base_inv = invert_pose(base)
         n_pull = round(c.pull_distance / c.pull_step)
@@ -253,7 +275,7 @@ class GraspPullPolicy(Policy):
                 segs += _hold(qs[9:10], points[9:10], GRIPPER_HALF, 5, "approach")
                 segs += _hold(qs[9:10], points[9:10], GRIPPER_CLOSED, c.close_steps, "grasp")
                 segs += _hold(qs[10:], pull, GRIPPER_CLOSED, c.pull_steps, "pull")
-                return Plan(tuple(segs), grasp, "pull", tilt)
+                return Plan(tuple(segs), grasp, "pull", tilt, handle)
         raise PolicyError(
             f"no IK solution to grasp {target!r} at {np.round(grasp, 3).tolist()} for tilts {c.tilts_deg}",
             failure="no_ik_solution",

@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from harness.contract import ContractError
+from harness.contract.geometry import backproject
 
 DEFAULT_POINTS = 1024
 
@@ -32,14 +33,6 @@ class PointCloud:
 
     points: NDArray[np.float32]
     labels: NDArray[np.int16]
-
-
-def backproject(depth: np.ndarray, intrinsics: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """Camera-frame points (M, 3) float64 of the masked pixels with depth > 0."""
-    v, u = np.nonzero(mask & (depth > 0))
-    z = depth[v, u].astype(np.float64)
-    fx, fy, cx, cy = intrinsics[0, 0], intrinsics[1, 1], intrinsics[0, 2], intrinsics[1, 2]
-    return np.stack([(u - cx) * z / fx, (v - cy) * z / fy, z], axis=1)
 
 
 def object_points(

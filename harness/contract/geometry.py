@@ -109,6 +109,15 @@ def transform_points(t: ArrayLike, points: ArrayLike) -> FloatArray:
     return p @ m[:3, :3].T + m[:3, 3]
 
 
+def backproject(depth: np.ndarray, intrinsics: np.ndarray, mask: np.ndarray) -> FloatArray:
+    """Camera-frame points (M, 3) float64 of the masked pixels with depth > 0 (OpenCV pinhole:
+    pixel (u, v) at depth z is ((u - cx) z / fx, (v - cy) z / fy, z)), in row-major order."""
+    v, u = np.nonzero(mask & (depth > 0))
+    z = depth[v, u].astype(np.float64)
+    fx, fy, cx, cy = intrinsics[0, 0], intrinsics[1, 1], intrinsics[0, 2], intrinsics[1, 2]
+    return np.stack([(u - cx) * z / fx, (v - cy) * z / fy, z], axis=1)
+
+
 def is_rotation(r: ArrayLike, tol: float = 1e-4) -> bool:
     """True when ``r`` (3, 3) is orthonormal with determinant +1 within ``tol``."""
     m = np.asarray(r, dtype=np.float64)

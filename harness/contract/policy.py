@@ -1,10 +1,11 @@
 """The policy protocol: an estimate in, actions out, and the policy's own failure classes.
 
-The episode calls, in order: :meth:`Policy.start` once with the estimate (world frame), the
-goal and the robot's state; :meth:`Policy.act` before every control step until it returns
-``None`` or the episode ends (then :meth:`Policy.stop`); :meth:`Policy.outcome` once to
-classify the episode. A policy sees only the estimate, the goal and the robot, never ground
-truth, so every estimator meets the same policy.
+The episode calls, in order: :meth:`Policy.observe` with the estimator's observation;
+:meth:`Policy.start` once with the estimate (world frame), the goal and the robot's state;
+:meth:`Policy.act` before every control step until it returns ``None`` or the episode ends
+(then :meth:`Policy.stop`); :meth:`Policy.outcome` once to classify the episode. A policy sees
+only the observation, the estimate, the goal and the robot, never ground truth, so every
+estimator meets the same policy.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from harness.contract.errors import ApeloopError
-from harness.contract.types import ArticulationEstimate, Goal, RobotState
+from harness.contract.types import ArticulationEstimate, Goal, Observation, RobotState
 
 
 class PolicyError(ApeloopError, RuntimeError):
@@ -54,6 +55,11 @@ class Policy(abc.ABC):
     """Every failure class :meth:`outcome` (or a :class:`PolicyError`) may report."""
     control_mode: ClassVar[str] = "pd_joint_pos"
     """The ManiSkill controller the actions are meant for."""
+
+    def observe(self, observation: Observation) -> None:  # noqa: B027  (optional hook)
+        """The estimator's observation of this episode (depth, mask, camera; never ground
+        truth), given just before :meth:`start`: a policy that looks for the handle itself
+        reads it here. The default ignores it."""
 
     @abc.abstractmethod
     def start(self, estimate: ArticulationEstimate, goal: Goal, robot: RobotState) -> dict[str, Any]:

@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from harness.contract.errors import ContractError
-from harness.contract.geometry import invert_pose, is_rotation
+from harness.contract.geometry import backproject, invert_pose, is_rotation, transform_points
 
 JointType = Literal["revolute", "prismatic"]
 JOINT_TYPES: tuple[str, ...] = ("revolute", "prismatic")
@@ -286,6 +286,11 @@ class Observation:
     def camera_to_world(self) -> NDArray[np.float64]:
         """(4, 4) camera-to-world pose (inverse of the extrinsics)."""
         return invert_pose(self.extrinsics)
+
+    def world_points(self) -> NDArray[np.float64]:
+        """(M, 3) every masked pixel with depth back-projected, world frame, metres: the full
+        resolution cloud (``points`` holds a sample of it, in the camera frame)."""
+        return transform_points(self.camera_to_world, backproject(self.depth, self.intrinsics, self.mask))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -94,6 +94,7 @@ def _episode(
     fields.update(estimate=est_world, errors=articulation_errors(est_world, gt_world))
     t0 = time.perf_counter()
     try:
+        policy.observe(obs)
         plan = policy.start(est_world, task.goal, task.robot_state())
     except PolicyError as exc:
         timing["policy_s"] = time.perf_counter() - t0

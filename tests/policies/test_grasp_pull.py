@@ -60,9 +60,10 @@ def _play(policy: GraspPullPolicy, plan: dict[str, Any], state: Callable[[str, i
     return n
 
 
-@pytest.mark.parametrize("task", ["OpenDrawer-v2", "OpenLaptop-v2"])
-def test_the_plan_from_an_estimate_is_the_recorded_one(policy: GraspPullPolicy, task: str) -> None:
-    """Waypoints depend on the estimate only: the reference episode's estimate gives its plan."""
+def test_the_plan_from_an_estimate_is_the_recorded_one(policy: GraspPullPolicy) -> None:
+    """A lid's waypoints depend on the estimate only: the reference episode's estimate gives its
+    plan (a drawer's also read the observation: tests/policies/test_handles_sim.py)."""
+    task = "OpenLaptop-v2"
     want = _reference(task)["plan"]
     got = _start(policy, task)
     assert got["strategy"] == want["strategy"] and got["tilt_deg"] == want["tilt_deg"]

@@ -18,11 +18,10 @@ from mani_skill.utils import common
 from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
 from mani_skill.utils.wrappers.record import RecordEpisode
 
-from harness.contract.geometry import invert_pose, transform_points
+from harness.contract.geometry import backproject, invert_pose, transform_points
 from tasks.base import ArticulatedTaskEnv
 from tasks.open_drawer import OpenDrawerEnv
 from tasks.open_laptop import OpenLaptopEnv
-from tasks.points import backproject
 
 pytestmark = pytest.mark.sim
 
