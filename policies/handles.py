@@ -13,8 +13,9 @@ points that stand proud of the drawer's front panel. Steps, in the estimated par
    the front panel (the panel covers far more pixels than a handle, and it is found in the
    data, so a few degrees of rotation error in the estimate do not tilt it).
 3. **Handle**: points from ``min_standoff`` to ``max_standoff`` in front of the panel, grouped
-   into connected clusters on a ``cell`` grid across the face; the cluster of at least
-   ``min_points`` nearest the box's face centre is the handle.
+   into connected clusters on a ``cell`` grid across the face; among the clusters of at least
+   ``min_points`` whose middle lies within the estimated face, the one nearest the face's
+   centre is the handle.
 
 The grasp point is the handle cluster's middle across the face (the mid-range of its y, the
 median of its z) at its front (the 95th percentile of x), in the world frame. No handle (a flush
@@ -142,6 +143,8 @@ def find_handle(
     proud = window[(height >= s.min_standoff) & (height <= s.max_standoff)]
     panel = float(origin @ normal / normal[0])
     groups = [g for g in _clusters(proud[:, 1:], s.cell) if len(g) >= s.min_points] if len(proud) else []
+    # a handle lies on its drawer's front: a cluster centred beyond the estimated face is another's
+    groups = [g for g in groups if np.all(np.abs(np.median(proud[g, 1:], axis=0)) <= e[1:])]
     if not groups:
         return None
     best = min(groups, key=lambda g: float(np.linalg.norm(np.median(proud[g, 1:], axis=0))))

@@ -30,7 +30,7 @@ from harness.contract.geometry import FloatArray, invert_pose, pose_from_wxyz
 from tasks.assets.asset import Asset, ProceduralAsset
 from tasks.assets.build import to_sapien_pose
 from tasks.assets.collection import load_user_assets
-from tasks.assets.splits import SPLIT_SIZE, make_instance
+from tasks.assets.splits import make_instance, split_size
 from tasks.assets.urdf import UrdfAsset
 from tasks.errors import TaskError
 from tasks.noise import make_depth_noise
@@ -98,10 +98,9 @@ class ArticulatedTaskEnv(CameraTaskEnv):
         reconfiguration_freq: int | None = None,
         **kwargs: Any,
     ) -> None:
-        if split not in SPLIT_SIZE:
-            raise TaskError(f"unknown split {split!r}; choose one of {sorted(SPLIT_SIZE)}")
-        if instance is not None and not 0 <= instance < SPLIT_SIZE[split]:
-            raise TaskError(f"instance {instance} outside split {split!r} (0..{SPLIT_SIZE[split] - 1})")
+        size = split_size(self.category.name, split)  # a TaskError naming the splits
+        if instance is not None and not 0 <= instance < size:
+            raise TaskError(f"instance {instance} outside split {split!r} (0..{size - 1})")
         assets: tuple[Asset, ...]
         if isinstance(asset, str | os.PathLike):  # this instance's success amount (the laptop's: success_angle)
             amount = getattr(self, "success_angle", self.__dict__.get("success_amount"))

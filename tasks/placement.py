@@ -24,8 +24,9 @@ def seeded_rng(seed: int, stream: int) -> np.random.Generator:
 
 
 def episode_instance(seed: int, split: str) -> int:
-    """Index of the procedural instance that episode ``seed`` draws from ``split``."""
-    return int(seeded_rng(seed, 0).integers(SPLIT_SIZE[split]))
+    """Index of the procedural instance that episode ``seed`` draws from ``split`` (a family's
+    split, ``varied/test``, has its base split's size)."""
+    return int(seeded_rng(seed, 0).integers(SPLIT_SIZE[split.rsplit("/", 1)[-1]]))
 
 
 def episode_object(seed: int, n: int) -> int:

@@ -77,12 +77,12 @@ def _handle_geoms(p: dict[str, float | int | str], x_front: float) -> tuple[tupl
     return (*posts, bar), handle
 
 
-def build_spec(params: dict[str, float | int | str], instance_id: str) -> ArticulationSpec:
-    """The cabinet described by ``params`` (see :func:`sample_params`)."""
+def carcass(params: dict[str, float | int | str]) -> list[Geom]:
+    """The body's top, floor, plinth, sides and back (body frame: box centre, x out of the front)."""
     w, d, h = float(params["width"]), float(params["depth"]), float(params["height"])
-    t, plinth, tf = float(params["wall"]), float(params["plinth"]), float(params["front_thickness"])
+    t, plinth = float(params["wall"]), float(params["plinth"])
     z_mid = -h / 2 + plinth + (h - plinth) / 2
-    body_geoms: list[Geom] = [
+    return [
         box((0, 0, h / 2 - t / 2), (d / 2, w / 2, t / 2)),  # top
         box((0, 0, -h / 2 + plinth + t / 2), (d / 2, w / 2, t / 2)),  # floor
         box((-0.02, 0, -h / 2 + plinth / 2), (d / 2 - 0.02, w / 2 - 0.01, plinth / 2)),  # plinth
@@ -90,6 +90,66 @@ def build_spec(params: dict[str, float | int | str], instance_id: str) -> Articu
         box((0, -w / 2 + t / 2, z_mid), (d / 2, t / 2, (h - plinth) / 2)),  # right side
         box((-d / 2 + t / 2, 0, z_mid), (t / 2, w / 2 - t, (h - plinth) / 2 - t)),  # back
     ]
+
+
+def add_drawer(
+    params: dict[str, float | int | str],
+    name: str,
+    centre: np.ndarray,
+    hx: float,
+    hy: float,
+    hz: float,
+    links: list[LinkSpec],
+    joints: list[JointSpec],
+    handles: dict[str, Handle],
+    depth: float,
+) -> None:
+    """Append one drawer (box of half-sizes hx, hy, hz centred at ``centre`` in the body frame
+    without its handle) with its handle and prismatic joint. ``params["handle_z"]`` (optional)
+    raises the handle by that fraction of the drawer's half height."""
+    tf = float(params["front_thickness"])
+    tw = 0.008
+    geoms: list[Geom] = [
+        box((hx - tf / 2, 0, 0), (tf / 2, hy, hz)),  # front panel
+        box((-hx + tw / 2, 0, -0.15 * hz), (tw / 2, hy - tw, 0.85 * hz)),  # back
+        box((0, 0, -hz + tw / 2), (hx, hy, tw / 2)),  # bottom
+        box((0, hy - tw / 2, -0.15 * hz), (hx - tf, tw / 2, 0.85 * hz)),  # left
+        box((0, -hy + tw / 2, -0.15 * hz), (hx - tf, tw / 2, 0.85 * hz)),  # right
+    ]
+    hgeoms, handle = _handle_geoms(params, hx)
+    lift = float(params.get("handle_z", 0.0)) * hz
+    if lift:  # only then: the classic cabinets' geometry stays bit for bit what it was
+        up = np.array([0.0, 0.0, lift])
+        hgeoms = tuple(dataclasses.replace(g, pose=make_pose(g.pose[:3, :3], g.pose[:3, 3] + up)) for g in hgeoms)
+        handle = dataclasses.replace(handle, center=handle.center + up)
+    # The amodal box of the rigid part includes the handle: shift the frame to its centre.
+    half_protrusion = (float(params["handle_standoff"]) + float(params["handle_thickness"])) / 2
+    shift = np.array([half_protrusion, 0.0, 0.0])
+    all_geoms = tuple(
+        dataclasses.replace(g, pose=make_pose(g.pose[:3, :3], g.pose[:3, 3] - shift)) for g in (*geoms, *hgeoms)
+    )
+    links.append(LinkSpec(name, all_geoms, np.array([hx + half_protrusion, hy, hz]), DRAWER_COLOR, density=300.0))
+    handles[name] = dataclasses.replace(handle, part=name, center=handle.center - shift)
+    centre = centre + shift
+    joints.append(
+        JointSpec(
+            parent="body",
+            child=name,
+            type="prismatic",
+            pose_in_parent=make_pose(None, centre),
+            pose_in_child=np.eye(4),
+            limits=(0.0, float(params["travel_fraction"]) * depth),
+            friction=float(params["friction"]),
+            damping=float(params["damping"]),
+        )
+    )
+
+
+def build_spec(params: dict[str, float | int | str], instance_id: str) -> ArticulationSpec:
+    """The cabinet described by ``params`` (see :func:`sample_params`)."""
+    w, d, h = float(params["width"]), float(params["depth"]), float(params["height"])
+    t, plinth = float(params["wall"]), float(params["plinth"])
+    body_geoms = carcass(params)
     z_lo, z_hi = -h / 2 + plinth + t, h / 2 - t
     weights = np.array([float(params[f"slot_weight_{i}"]) for i in range(N_DRAWERS)])
     slots = (z_hi - z_lo - (N_DRAWERS - 1) * t) * weights / weights.sum()
@@ -103,39 +163,9 @@ def build_spec(params: dict[str, float | int | str], instance_id: str) -> Articu
             body_geoms.append(box((t / 2, 0, s_lo - t / 2), ((d - t) / 2, w / 2 - t, t / 2)))  # divider
         top = s_lo - t
         x0, x1 = -d / 2 + t + GAP, d / 2
-        hx, hy, hz = (x1 - x0) / 2, w / 2 - t - GAP, (s_hi - s_lo) / 2 - GAP
+        hy, hz = w / 2 - t - GAP, (s_hi - s_lo) / 2 - GAP
         centre = np.array([(x0 + x1) / 2, 0.0, (s_hi + s_lo) / 2])
-        tw = 0.008
-        geoms: list[Geom] = [
-            box((hx - tf / 2, 0, 0), (tf / 2, hy, hz)),  # front panel
-            box((-hx + tw / 2, 0, -0.15 * hz), (tw / 2, hy - tw, 0.85 * hz)),  # back
-            box((0, 0, -hz + tw / 2), (hx, hy, tw / 2)),  # bottom
-            box((0, hy - tw / 2, -0.15 * hz), (hx - tf, tw / 2, 0.85 * hz)),  # left
-            box((0, -hy + tw / 2, -0.15 * hz), (hx - tf, tw / 2, 0.85 * hz)),  # right
-        ]
-        hgeoms, handle = _handle_geoms(params, hx)
-        # The amodal box of the rigid part includes the handle: shift the frame to its centre.
-        half_protrusion = (float(params["handle_standoff"]) + float(params["handle_thickness"])) / 2
-        shift = np.array([half_protrusion, 0.0, 0.0])
-        name = f"drawer_{i}"
-        all_geoms = tuple(
-            dataclasses.replace(g, pose=make_pose(g.pose[:3, :3], g.pose[:3, 3] - shift)) for g in (*geoms, *hgeoms)
-        )
-        links.append(LinkSpec(name, all_geoms, np.array([hx + half_protrusion, hy, hz]), DRAWER_COLOR, density=300.0))
-        handles[name] = dataclasses.replace(handle, part=name, center=handle.center - shift)
-        centre = centre + shift
-        joints.append(
-            JointSpec(
-                parent="body",
-                child=name,
-                type="prismatic",
-                pose_in_parent=make_pose(None, centre),
-                pose_in_child=np.eye(4),
-                limits=(0.0, float(params["travel_fraction"]) * d),
-                friction=float(params["friction"]),
-                damping=float(params["damping"]),
-            )
-        )
+        add_drawer(params, f"drawer_{i}", centre, (x1 - x0) / 2, hy, hz, links, joints, handles, d)
     links[0] = LinkSpec("body", tuple(body_geoms), links[0].extents, BODY_COLOR, density=500.0)
     return ArticulationSpec("drawer", instance_id, tuple(links), tuple(joints), handles, dict(params))
 

@@ -3,6 +3,11 @@
 An instance is named by its split and an index; its generator seed is the split's base plus
 the index, and the bases are far enough apart that the splits never share a seed. Estimators
 train on ``train``, select on ``val`` and the harness evaluates on ``test``.
+
+A split may name a *family* of generators before a slash: ``varied/train``, ``varied/val`` and
+``varied/test`` are drawer cabinets of varied layout (:mod:`tasks.assets.drawer_varied`),
+seeded apart from the classic ones (a family salt in the generator's seed), so adding a family
+changes no classic instance.
 """
 
 from __future__ import annotations
@@ -11,7 +16,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from tasks.assets import drawer, laptop
+from tasks.assets import drawer, drawer_varied, laptop
 from tasks.assets.spec import ArticulationSpec
 from tasks.errors import TaskError
 
@@ -22,14 +27,41 @@ GENERATORS: dict[str, Callable[[np.random.Generator, str], ArticulationSpec]] = 
     "laptop": laptop.generate,
 }
 CATEGORY_SALT: dict[str, int] = {"drawer": 1, "laptop": 2}
+FAMILIES: dict[str, dict[str, tuple[int, Callable[[np.random.Generator, str], ArticulationSpec]]]] = {
+    "varied": {"drawer": (1, drawer_varied.generate_varied)},
+}
+"""Per family: the categories it has, each with its seed salt and generator."""
 
 
 class SplitError(TaskError):
     """Unknown split or category, or an index outside the split."""
 
 
+def _family(category: str, split: str) -> tuple[str | None, str]:
+    """(family or None, base split) of a split name such as ``varied/test``."""
+    if "/" not in split:
+        return None, split
+    family, base = split.split("/", 1)
+    if family not in FAMILIES:
+        raise SplitError(f"unknown split family {family!r} in {split!r}; choose one of {sorted(FAMILIES)}")
+    if category not in FAMILIES[family]:
+        raise SplitError(f"split family {family!r} has no {category!r}; it has {sorted(FAMILIES[family])}")
+    return family, base
+
+
+def split_size(category: str, split: str) -> int:
+    """How many instances ``split`` holds for ``category``; :class:`SplitError` naming the
+    valid splits otherwise."""
+    _, base = _family(category, split)
+    if base not in SPLIT_SIZE:
+        families = [f"{f}/{b}" for f, cats in FAMILIES.items() if category in cats for b in sorted(SPLIT_SIZE)]
+        raise SplitError(f"unknown split {split!r}; choose one of {sorted(SPLIT_SIZE) + families}")
+    return SPLIT_SIZE[base]
+
+
 def instance_seed(category: str, split: str, index: int) -> int:
     """The generator seed of instance ``index`` of ``split``."""
+    _, split = _family(category, split) if category in GENERATORS else (None, split)
     if split not in SPLIT_BASE:
         raise SplitError(f"unknown split {split!r}; choose one of {sorted(SPLIT_BASE)}")
     if category not in GENERATORS:
@@ -42,5 +74,10 @@ def instance_seed(category: str, split: str, index: int) -> int:
 def make_instance(category: str, split: str, index: int) -> ArticulationSpec:
     """The procedural instance ``index`` of ``split`` for ``category``; a pure function."""
     seed = instance_seed(category, split, index)
-    rng = np.random.default_rng([CATEGORY_SALT[category], seed])
-    return GENERATORS[category](rng, f"{category}/{split}/{index}")
+    family, _ = _family(category, split)
+    if family is None:
+        rng = np.random.default_rng([CATEGORY_SALT[category], seed])
+        return GENERATORS[category](rng, f"{category}/{split}/{index}")
+    salt, generate = FAMILIES[family][category]
+    rng = np.random.default_rng([CATEGORY_SALT[category], seed, salt])
+    return generate(rng, f"{category}/{split}/{index}")
