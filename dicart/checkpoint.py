@@ -158,7 +158,7 @@ class TrainConfig:
 
 SHIPPED_RECIPES: dict[str, dict[str, Any]] = {
     # dicart/checkpoints/<category>.pt: `apeloop train --category C --epochs E ...` (the other options default)
-    "drawer": {"category": "drawer", "epochs": 45},
+    "drawer": {"category": "drawer", "epochs": 90},
     "laptop": {"category": "laptop", "epochs": 60},
 }
 """The options of the shipped checkpoints' training runs (README: the training commands)."""
