@@ -92,6 +92,7 @@ def build_varied_spec(params: dict[str, float | int | str], instance_id: str) ->
     handles: dict[str, Handle] = {}
     x0, x1 = -d / 2 + t + GAP, d / 2
     top = z_hi
+    centres_y: tuple[float, ...]
     for r in range(rows):
         s_hi, s_lo = top, top - slots[r]
         if r < rows - 1:
