@@ -130,18 +130,19 @@ class GraspPullPolicy(Policy):
         self.config = dataclasses.replace(config or PolicyConfig(), **overrides)
         self.ik = PandaIk(posture_cost=1e-4)
         self._plan: Plan | None = None
-        self._points: FloatArray | None = None
+        self._observation: Observation | None = None
 
     def observe(self, observation: Observation) -> None:
-        """Keep the observation's points (world frame) to look for the handle in."""
-        self._points = observation.world_points()
+        """Keep the observation to look for a drawer's handle in (its points are computed only
+        when a drawer is planned)."""
+        self._observation = observation
 
     # ------------------------------------------------------------------ the Policy protocol
     def start(self, estimate: ArticulationEstimate, goal: Goal, robot: RobotState) -> dict[str, Any]:
         """Plan the episode (see :meth:`plan`); returns the plan for the record."""
         self._plan = None
         plan = self.plan(estimate, goal.target_part, robot.arm, robot.base_pose)
-        self._points = None  # one observation per episode
+        self._observation = None  # one observation per episode
         self._plan, self._seg, self._left, self._done = plan, -1, 0, False
         self._grasp_error: float | None = None
         self._gap_after_grasp: float | None = None
@@ -244,11 +245,8 @@ class GraspPullPolicy(Policy):
         part, joint = est.part(target), est.joint_of(target)
         n = part.pose[:3, 0]
         front = part.pose[:3, 3] + n * part.extents[0]
-        seen = (
-            find_handle(self._points, part.pose, part.extents)
-            if c.look_for_handle and self._points is not None
-            else None
-        )
+        obs = self._observation if c.look_for_handle else None
+        seen = None if obs is None else find_handle(obs.world_points(), part.pose, part.extents)
         grasp = (front if seen is None else seen.grasp) - n * c.handle_depth
         handle: dict[str, Any] = {}
         if c.look_for_handle:
