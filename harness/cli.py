@@ -198,7 +198,9 @@ def _add_core_commands(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--episodes", type=int, default=None, help="overrides the preset")
     p.add_argument("--seed", type=int, default=None, help="overrides the preset")
-    p.add_argument("--split", default="test")
+    p.add_argument(
+        "--split", default="test", help="procedural instances: train, val, test, or a family's (varied/test: drawers)"
+    )
     p.add_argument("--depth-noise", default="none")
     p.add_argument(
         "--viewpoint",
