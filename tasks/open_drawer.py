@@ -17,7 +17,9 @@ from tasks.viewpoints import CameraRig
 
 @register_env(DRAWER.task_id, max_episode_steps=200)
 class OpenDrawerEnv(ArticulatedTaskEnv):
-    """**Task description:** a Panda on a table pulls one drawer of a three-drawer cabinet open.
+    """**Task description:** a Panda on a table pulls one drawer of a cabinet open (1 to 4
+    drawers; the classic procedural cabinets have three, the ``varied/...`` splits and imported
+    cabinets any layout of ``docs/parts.md``).
 
     **Randomisations** (all from the episode seed):
 
@@ -25,9 +27,10 @@ class OpenDrawerEnv(ArticulatedTaskEnv):
       thickness, drawer heights, handle shape/length/thickness/standoff, travel, friction,
       damping), unless a fixed ``instance`` or user ``asset`` is given;
     - cabinet position: front face centre at x in [-0.10, 0.02] m, y in [-0.15, 0.15] m; yaw
-      facing the robot, turned by up to 35 degrees either way;
+      facing the robot, turned by up to 35 degrees either way; then shifted along the cabinet's
+      own y so the target drawer stands where its centre was drawn (a no-op for centred drawers);
     - each drawer closed (probability 1/2) or open by up to 4 cm;
-    - the target drawer, uniformly among the three;
+    - the target drawer, uniformly among the cabinet's drawers;
     - the camera is fixed to the robot's table (``viewpoint="rig"``, :mod:`tasks.viewpoints`):
       front-left-above the cabinets at (-0.64, -0.45, 0.8) m in the world (robot) frame,
       looking at (0.16, 0.0, 0.3) m, eye and look-at jitter of 3 cm per axis; robot joints
@@ -39,15 +42,15 @@ class OpenDrawerEnv(ArticulatedTaskEnv):
 
     **Observations** (``obs_mode="depth+segmentation"``, the default): ``sensor_data
     .depth_camera.depth`` float32 metres (320x240, ``depth_noise`` applied), ``.segmentation``
-    the part index per pixel (-1 off the object; parts ``body``, ``drawer_0``..``drawer_2``, top
-    to bottom), ``sensor_param`` with OpenCV intrinsics and extrinsics, ``agent`` (qpos, qvel)
+    the part index per pixel (-1 off the object; parts ``body``, ``drawer_0``, ... in the order of
+    ``docs/parts.md``), ``sensor_param`` with OpenCV intrinsics and extrinsics, ``agent`` (qpos, qvel)
     and ``extra.tcp_pose``. The other ManiSkill modes work too (see :mod:`tasks.sensing`):
     ``none``, ``state`` (flat (25,) vector), ``state_dict``, ``rgbd`` (``rgb`` uint8 and
     ``depth``), ``rgb``, ``depth``, ``segmentation`` and ``pointcloud`` (world-frame ``xyzw``,
     ``rgb`` and part-label ``segmentation`` per pixel; no depth noise). The harness uses
     ``none`` and asks the task for the estimator's view (``observe()``), the robot state
     (``robot_state()``) and the goal (``goal``). ``info`` carries the ground-truth articulation
-    (4 parts, 3 joints; world frame), the target part index, ``other_motion`` (largest
+    (the cabinet's parts and joints; world frame), the target part index, ``other_motion`` (largest
     displacement of another drawer, m), ``progress`` (target displacement, m) and ``unstable``
     (a joint state not finite or past its limits: a physics blow-up, which ends the episode
     as failed, ``fail``, and never counts as success).
