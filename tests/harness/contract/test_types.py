@@ -227,3 +227,17 @@ def test_robot_state() -> None:
         RobotState(q, [0, 0, np.nan], np.eye(4))
     with pytest.raises(ContractError, match="base_pose"):
         RobotState(q, [0, 0, 0], np.zeros((4, 4)))
+
+
+def test_world_points_back_project_every_masked_pixel_by_hand() -> None:
+    k = np.array([[2.0, 0, 1.5], [0, 4.0, 1.5], [0, 0, 1]])
+    depth = np.zeros((4, 4), np.float32)
+    depth[1, 3], depth[2, 0], depth[3, 3] = 2.0, 1.0, 5.0
+    mask = np.zeros((4, 4), bool)
+    mask[1, 3] = mask[2, 0] = mask[0, 0] = True  # (0, 0) has no depth; (3, 3) is not masked
+    camera_in_world = make_pose(Rotation.from_euler("z", 90, degrees=True).as_matrix(), [1.0, 2.0, 3.0])
+    obs = _observation(depth=depth, mask=mask, intrinsics=k, extrinsics=invert_pose(camera_in_world))
+    # pixel (u=3, v=1) at 2 m: x = (3 - 1.5) 2 / 2 = 1.5, y = (1 - 1.5) 2 / 4 = -0.25; (u=0, v=2) at 1 m
+    cam = np.array([[1.5, -0.25, 2.0], [-0.75, 0.125, 1.0]])  # row-major order
+    want = cam @ camera_in_world[:3, :3].T + camera_in_world[:3, 3]
+    np.testing.assert_allclose(obs.world_points(), want, atol=1e-12)
