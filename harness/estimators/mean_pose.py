@@ -133,9 +133,10 @@ class MeanPoseEstimator(Estimator):
         if len(obs.points) == 0:
             raise EstimatorError("mean-pose: empty point cloud")
         centroid = np.asarray(obs.points, dtype=np.float64).mean(axis=0)
+        names = spec.layout(len(stats["joints"]))  # checked on loading: one joint per child
         parts = tuple(
             Part(name, make_pose(np.array(p["rotation"]), centroid + np.array(p["offset"])), np.array(p["extents"]))
-            for name, p in zip(spec.layout(len(stats["parts"]) - 1), stats["parts"], strict=True)
+            for name, p in zip(names, stats["parts"], strict=True)
         )
         joints = tuple(
             Joint(
@@ -147,6 +148,6 @@ class MeanPoseEstimator(Estimator):
                 float(j["state"]),
                 np.array(spec.joint_limits),
             )
-            for child, j in zip(spec.layout(len(stats["joints"]))[1:], stats["joints"], strict=True)
+            for child, j in zip(names[1:], stats["joints"], strict=True)
         )
         return ArticulationEstimate(obs.category, parts, joints)

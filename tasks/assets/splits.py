@@ -61,23 +61,21 @@ def split_size(category: str, split: str) -> int:
 
 def instance_seed(category: str, split: str, index: int) -> int:
     """The generator seed of instance ``index`` of ``split``."""
-    _, split = _family(category, split) if category in GENERATORS else (None, split)
-    if split not in SPLIT_BASE:
-        raise SplitError(f"unknown split {split!r}; choose one of {sorted(SPLIT_BASE)}")
     if category not in GENERATORS:
         raise SplitError(f"unknown category {category!r}; choose one of {sorted(GENERATORS)}")
-    if not 0 <= index < SPLIT_SIZE[split]:
-        raise SplitError(f"instance index {index} outside split {split!r} (0..{SPLIT_SIZE[split] - 1})")
-    return SPLIT_BASE[split] + index
+    size, (_, base) = split_size(category, split), _family(category, split)
+    if not 0 <= index < size:
+        raise SplitError(f"instance index {index} outside split {split!r} (0..{size - 1})")
+    return SPLIT_BASE[base] + index
 
 
 def make_instance(category: str, split: str, index: int) -> ArticulationSpec:
     """The procedural instance ``index`` of ``split`` for ``category``; a pure function."""
     seed = instance_seed(category, split, index)
     family, _ = _family(category, split)
-    if family is None:
-        rng = np.random.default_rng([CATEGORY_SALT[category], seed])
-        return GENERATORS[category](rng, f"{category}/{split}/{index}")
+    if family is None:  # the classic instances: seeded as they always were
+        return GENERATORS[category](
+            np.random.default_rng([CATEGORY_SALT[category], seed]), f"{category}/{split}/{index}"
+        )
     salt, generate = FAMILIES[family][category]
-    rng = np.random.default_rng([CATEGORY_SALT[category], seed, salt])
-    return generate(rng, f"{category}/{split}/{index}")
+    return generate(np.random.default_rng([CATEGORY_SALT[category], seed, salt]), f"{category}/{split}/{index}")
