@@ -28,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from scipy import ndimage
 
 from harness.contract.geometry import FloatArray, invert_pose, transform_points
 
@@ -69,27 +70,12 @@ class HandleSighting:
 def _clusters(yz: FloatArray, cell: float) -> list[np.ndarray]:
     """Index arrays of the 8-connected clusters of occupied ``cell`` grid squares of ``yz``."""
     keys = np.floor(yz / cell).astype(np.int64)
-    cells: dict[tuple[int, int], list[int]] = {}
-    for i, (a, b) in enumerate(keys):
-        cells.setdefault((int(a), int(b)), []).append(i)
-    seen: set[tuple[int, int]] = set()
-    out = []
-    for start in cells:
-        if start in seen:
-            continue
-        stack, members = [start], []
-        seen.add(start)
-        while stack:
-            a, b = stack.pop()
-            members.extend(cells[(a, b)])
-            for da in (-1, 0, 1):
-                for db in (-1, 0, 1):
-                    n = (a + da, b + db)
-                    if n in cells and n not in seen:
-                        seen.add(n)
-                        stack.append(n)
-        out.append(np.array(members))
-    return out
+    keys -= keys.min(axis=0)
+    grid = np.zeros(keys.max(axis=0) + 1, dtype=bool)
+    grid[keys[:, 0], keys[:, 1]] = True
+    labels, n = ndimage.label(grid, structure=np.ones((3, 3), dtype=bool))
+    of_point = labels[keys[:, 0], keys[:, 1]]
+    return [np.flatnonzero(of_point == k) for k in range(1, n + 1)]
 
 
 def _panel(points: FloatArray, s: HandleSearch) -> tuple[FloatArray, FloatArray] | None:
