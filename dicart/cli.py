@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from dicart.checkpoint import TrainConfig
-from dicart.data import SEED_BASE
+from dicart.data import FAMILY_SEED_OFFSET, SEED_BASE
 from dicart.frames import FRAMES
 from harness.contract import CATEGORIES
 
@@ -135,7 +135,11 @@ def register(subparsers: Any) -> None:
     d = _TRAIN_DEFAULTS
     p = subparsers.add_parser("gen-data", help="render DICArt training samples from the tasks (sharded, resumable)")
     p.add_argument("--category", required=True, choices=categories)
-    p.add_argument("--split", default="train", choices=list(SEED_BASE))
+    p.add_argument(
+        "--split",
+        default="train",
+        help="instance split: " + ", ".join(f"{f}/{b}" if f else b for f in FAMILY_SEED_OFFSET for b in SEED_BASE),
+    )
     p.add_argument("--samples", type=int, required=True)
     p.add_argument("--shard-size", type=int, default=500)
     p.add_argument("--noise-fraction", type=float, default=0.5, help="share of samples with realistic depth noise")

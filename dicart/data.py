@@ -10,8 +10,15 @@ the camera's extrinsics.
 
 Samples are written in shards ``shard_00000.npz`` (compressed) of ``shard_size`` samples; a
 shard is written to a temporary name and renamed when complete, so an interrupted run resumes
-by skipping finished shards. Sample ``k`` of a split uses the seed ``SEED_BASE[split] + k``;
-its noise choice draws from ``default_rng([seed, 5])``, its cloud from ``default_rng([seed, 6])``.
+by skipping finished shards. Sample ``k`` of a split uses the seed :func:`sample_seed`
+(``SEED_BASE[split] + k``, plus the family's :data:`FAMILY_SEED_OFFSET` for a family split such
+as ``varied/train``); its noise choice draws from ``default_rng([seed, 5])``, its cloud from
+``default_rng([seed, 6])``.
+
+Every sample carries the category's largest layout (:attr:`~harness.contract.CategorySpec.parts`,
+for a drawer a body and four drawers): an object with fewer children has its missing slots
+padded (:func:`pad_parts`: the root's pose, zero extents, axes, pivots and states) and marked
+absent in ``present``. Datasets written before the mask load as fully present.
 
 This module needs neither torch nor the task package at import time: the task is reached
 through the registry (:data:`harness.contract.TASKS`) in the worker that renders.
@@ -34,6 +41,10 @@ from harness.contract import CATEGORIES, TASKS
 
 SEED_BASE = {"train": 100_000_000, "val": 200_000_000, "test": 300_000_000}
 """Seed of a split's sample 0."""
+
+FAMILY_SEED_OFFSET = {"": 0, "varied": 50_000_000}
+"""Added to a family split's seeds (``varied/train``), so its samples draw other object and camera
+poses than the classic split's samples of the same index."""
 
 NOISE_STREAM, POINTS_STREAM = 5, 6
 """Streams of a sample's seed: whether it is noisy, and the resampling of its point cloud."""
@@ -62,12 +73,19 @@ class GenConfig:
     def __post_init__(self) -> None:
         if self.category not in CATEGORIES:
             raise DataError(f"unknown category {self.category!r}; choose one of {CATEGORIES.names()}")
-        if self.split not in SEED_BASE:
-            raise DataError(f"unknown split {self.split!r}; choose one of {sorted(SEED_BASE)}")
+        family, _, base = self.split.rpartition("/")
+        if base not in SEED_BASE or family not in FAMILY_SEED_OFFSET:
+            choices = [f"{f}/{b}" if f else b for f in FAMILY_SEED_OFFSET for b in SEED_BASE]
+            raise DataError(f"unknown split {self.split!r}; choose one of {choices}")
         if self.samples < 1 or self.shard_size < 1 or self.n_points < 1:
             raise DataError("samples, shard_size and n_points must be >= 1")
         if not 0.0 <= self.noise_fraction <= 1.0:
             raise DataError(f"noise_fraction must lie in [0, 1], got {self.noise_fraction}")
+
+    def sample_seed(self, k: int) -> int:
+        """The task seed of sample ``k``."""
+        family, _, base = self.split.rpartition("/")
+        return SEED_BASE[base] + FAMILY_SEED_OFFSET[family] + k
 
     @property
     def n_shards(self) -> int:
@@ -79,7 +97,8 @@ def _render_shard(config: GenConfig, shard: int) -> dict[str, np.ndarray]:
     """The samples of one shard, as the arrays :func:`load_dataset` documents."""
     import gymnasium as gym
 
-    task_id = CATEGORIES.get(config.category).task_id
+    spec = CATEGORIES.get(config.category)
+    task_id, n_parts = spec.task_id, len(spec.parts)
     TASKS.get(task_id)  # importing the task's class registers it with Gymnasium
     envs: dict[str, Any] = {}
     lo, hi = shard * config.shard_size, min(config.samples, (shard + 1) * config.shard_size)
@@ -88,7 +107,7 @@ def _render_shard(config: GenConfig, shard: int) -> dict[str, np.ndarray]:
         for k in ("points", "labels", "poses", "extents", "axes", "pivots", "states", "extrinsics", "seeds", "noisy")
     }
     for k in range(lo, hi):
-        seed = SEED_BASE[config.split] + k
+        seed = config.sample_seed(k)
         noisy = bool(np.random.default_rng([seed, NOISE_STREAM]).random() < config.noise_fraction)
         preset = "realistic" if noisy else "none"
         if preset not in envs:
@@ -112,7 +131,40 @@ def _render_shard(config: GenConfig, shard: int) -> dict[str, np.ndarray]:
         out["noisy"].append(noisy)
     for env in envs.values():
         env.close()
-    return {k: np.asarray(v) for k, v in out.items()}
+    per_sample = [{k: out[k][i] for k in PART_KEYS} for i in range(len(out["seeds"]))]
+    padded = [pad_parts({k: v[None] for k, v in d.items()}, n_parts) for d in per_sample]
+    arrays = {k: np.asarray(v) for k, v in out.items() if k not in PART_KEYS}
+    arrays.update({k: np.concatenate([d[k] for d in padded]) for k in (*PART_KEYS, "present")})
+    return arrays
+
+
+PART_KEYS = ("poses", "extents", "axes", "pivots", "states")
+"""The arrays with a part (poses, extents: P) or a joint (axes, pivots, states: P - 1) axis."""
+
+
+def pad_parts(data: dict[str, np.ndarray], n_parts: int) -> dict[str, np.ndarray]:
+    """``data`` (the :func:`load_dataset` arrays) with its part axis padded to ``n_parts``: a
+    missing slot has the root's pose, zero extents, axis, pivot and state, and ``present``
+    (N, n_parts) False. Without a ``present`` array every given part counts as present.
+
+    Raises:
+        DataError: the data holds more parts than ``n_parts``.
+    """
+    n, p = data["poses"].shape[:2]
+    if p > n_parts:
+        raise DataError(f"{p}-part samples do not fit a {n_parts}-part layout")
+    present = data.get("present", np.ones((n, p), dtype=bool))
+    out = dict(data)
+    extra = n_parts - p
+    if extra:
+        root = data["poses"][:, :1]
+        out["poses"] = np.concatenate([data["poses"], np.repeat(root, extra, axis=1)], axis=1)
+        for key in ("extents", "axes", "pivots", "states"):
+            v = data[key]
+            out[key] = np.concatenate([v, np.zeros((n, extra, *v.shape[2:]), dtype=v.dtype)], axis=1)
+        present = np.concatenate([present, np.zeros((n, extra), dtype=bool)], axis=1)
+    out["present"] = present
+    return out
 
 
 def _write_shard(args: tuple[GenConfig, int, str]) -> int:
@@ -165,23 +217,26 @@ def generate(
                 on_shard(done, config.n_shards)
 
 
-def load_dataset(directory: Path) -> dict[str, np.ndarray]:
-    """All shards of a dataset concatenated, for N samples of M points, P parts, J = P - 1 joints
-    (camera frame, metres): ``points`` (N, M, 3) float32, ``labels`` (N, M) int16 part index,
-    ``poses`` (N, P, 4, 4), ``extents`` (N, P, 3), ``axes`` and ``pivots`` (N, J, 3), ``states``
-    (N, J) (float32), ``extrinsics`` (N, 4, 4) float64 world-to-camera (OpenCV), ``seeds`` (N,)
-    int, ``noisy`` (N,) bool.
+def load_dataset(*directories: Path) -> dict[str, np.ndarray]:
+    """All shards of one or more datasets concatenated, for N samples of M points, P parts,
+    J = P - 1 joints (camera frame, metres): ``points`` (N, M, 3) float32, ``labels`` (N, M) int16
+    part index, ``poses`` (N, P, 4, 4), ``extents`` (N, P, 3), ``axes`` and ``pivots`` (N, J, 3),
+    ``states`` (N, J) (float32), ``present`` (N, P) bool (the root always; see :func:`pad_parts`),
+    ``extrinsics`` (N, 4, 4) float64 world-to-camera (OpenCV), ``seeds`` (N,) int, ``noisy`` (N,)
+    bool. Shards of different part counts are padded to the largest.
 
     Raises:
-        DataError: the directory holds no finished shard.
+        DataError: a directory holds no finished shard.
     """
-    shards = sorted(Path(directory).glob("shard_*.npz"))
-    shards = [s for s in shards if not s.name.endswith(".tmp.npz")]
-    if not shards:
-        raise DataError(f"{directory}: no shards; run apeloop gen-data first")
-    parts: dict[str, list[np.ndarray]] = {}
-    for s in shards:
-        with np.load(s, allow_pickle=False) as z:
-            for k in z.files:
-                parts.setdefault(k, []).append(z[k])
-    return {k: np.concatenate(v) for k, v in parts.items()}
+    loaded: list[dict[str, np.ndarray]] = []
+    for directory in directories:
+        shards = sorted(Path(directory).glob("shard_*.npz"))
+        shards = [s for s in shards if not s.name.endswith(".tmp.npz")]
+        if not shards:
+            raise DataError(f"{directory}: no shards; run apeloop gen-data first")
+        for s in shards:
+            with np.load(s, allow_pickle=False) as z:
+                loaded.append({k: z[k] for k in z.files})
+    n_parts = max(d["poses"].shape[1] for d in loaded)
+    loaded = [pad_parts(d, n_parts) for d in loaded]
+    return {k: np.concatenate([d[k] for d in loaded]) for k in loaded[0]}

@@ -7,8 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dicart.data import GenConfig, generate, load_dataset
+from dicart.data import GenConfig, generate, load_dataset, pad_parts
 from dicart.errors import DataError
+from harness.contract import CATEGORIES
 from tests.dicart.conftest import FIXTURES
 
 pytestmark = pytest.mark.sim
@@ -42,11 +43,15 @@ def test_generation_is_sharded_resumable_and_consistent(tmp_path: Path) -> None:
 @pytest.mark.parametrize("category", ["laptop", "drawer"])
 def test_generation_writes_the_reference_samples(category: str, tmp_path: Path) -> None:
     """The first two val samples (with and without depth noise), array for array, bit for bit,
-    as the reference holds them (see ``fixtures/README.md``)."""
+    as the reference holds them (see ``fixtures/README.md``; written before samples carried the
+    category's largest layout, so the reference is padded here: a classic drawer's fifth slot is
+    absent)."""
     generate(GenConfig(category, "val", samples=2, shard_size=2, n_points=128), tmp_path, workers=1)
     got = load_dataset(tmp_path)
     with np.load(FIXTURES / "gen_data_reference.npz") as ref:
         want = {k.split("/")[1]: ref[k] for k in ref.files if k.startswith(f"{category}/")}
+    want = pad_parts(want, len(CATEGORIES.get(category).parts))
+    assert want["present"].sum(axis=1).tolist() == ([2, 2] if category == "laptop" else [4, 4])
     assert set(got) == set(want)
     assert want["noisy"].tolist() == [True, False]
     for key, value in want.items():
