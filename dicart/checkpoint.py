@@ -61,6 +61,7 @@ class NetConfig:
     normals: bool = True  # per-point surface normals beside the coordinates (see point_normals)
     moments: bool = True  # second-moment pooling beside max/mean pooling (see point_moments)
     rot_head: bool = True  # an auxiliary head regressing the parent's camera-frame rotation
+    slots: bool = False  # n_parts is the category's largest layout; a presence head says which children exist
 
     def __post_init__(self) -> None:
         if self.axis_frame not in ("parent", "camera"):
@@ -96,6 +97,12 @@ class TrainConfig:
     of up to this angle (random axis), points and targets alike, beyond the rotations the
     task's own poses span (the first tasks' cameras rode with the object, and without it the
     network could sit near the mean rotation instead of reading it from the geometry).
+
+    ``slots``: the network has the category's largest layout (a drawer: a body and four drawer
+    slots) and a presence logit per child slot; a sample's missing children are padded (see
+    :func:`dicart.data.pad_parts`), their kinematic losses masked, their tokens trained to the
+    root's pose, and the presence trained with a binary cross-entropy. Without it every sample
+    must share one layout, which the network then has.
     """
 
     category: str  # a registered category (harness.contract.CATEGORIES): drawer, laptop
@@ -120,6 +127,8 @@ class TrainConfig:
     seed: int = 0  # seeds the initial weights and every epoch's draws
     val_samples: int = 64  # validation samples decoded after every epoch
     val_reverse_steps: int = 20  # reverse steps of the validation decoding
+    slots: bool = False  # one model for every layout: the largest one's slots, a presence head (see below)
+    init: str = ""  # start from this checkpoint's weights (dicart.model.network.warm_start); "" : fresh
 
     def __post_init__(self) -> None:
         if self.epochs < 1 or self.batch < 1 or self.samples < 0 or self.steps < 1 or self.bins < 2:
@@ -148,6 +157,7 @@ class TrainConfig:
             moments=self.moments,
             rot_head=self.rot_weight > 0,
             memory_points=self.memory_points,
+            slots=self.slots,
         )
 
     @classmethod

@@ -65,8 +65,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
         score_clean=args.score_clean,
         label_sigma=args.label_sigma,
         frame=args.frame,
+        slots=args.slots,
+        init=args.init,
     )
-    path = train(config, Path(args.data), Path(args.val), Path(args.out))
+    path = train(config, [Path(d) for d in args.data], [Path(d) for d in args.val], Path(args.out))
     print(f"wrote {path}")
     return 0
 
@@ -91,10 +93,10 @@ def _cmd_bench_dicart(args: argparse.Namespace) -> int:
 
 
 def _cmd_fit_mean_pose(args: argparse.Namespace) -> int:
-    from dicart.data import load_dataset
+    from dicart.data import load_dataset, uniform_layout
     from harness.estimators.mean_pose import STATS_DIR, fit
 
-    d = load_dataset(Path(args.data))
+    d = uniform_layout(load_dataset(Path(args.data)), args.data)
     meta_path = Path(args.data) / "dataset.json"
     meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
     if meta.get("category", args.category) != args.category:
@@ -157,8 +159,14 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=_cmd_fit_mean_pose)
     p = subparsers.add_parser("train", help="train DICArt on generated data (resumes from OUT/last.pt)")
     p.add_argument("--category", required=True, choices=categories)
-    p.add_argument("--data", required=True, help="gen-data directory of the train split")
-    p.add_argument("--val", required=True, help="gen-data directory of the val split")
+    p.add_argument("--data", required=True, nargs="+", help="gen-data directories of train splits (joined)")
+    p.add_argument("--val", required=True, nargs="+", help="gen-data directories of val splits (joined)")
+    p.add_argument(
+        "--slots",
+        action="store_true",
+        help="one model for every layout of the category (its largest layout's slots and a presence head)",
+    )
+    p.add_argument("--init", default=d["init"], help="start from this checkpoint's weights (a fresh run only)")
     p.add_argument(
         "--epochs", type=int, default=d["epochs"], help="also the length of the cosine learning-rate schedule"
     )

@@ -240,3 +240,22 @@ def load_dataset(*directories: Path) -> dict[str, np.ndarray]:
     n_parts = max(d["poses"].shape[1] for d in loaded)
     loaded = [pad_parts(d, n_parts) for d in loaded]
     return {k: np.concatenate([d[k] for d in loaded]) for k in loaded[0]}
+
+
+def uniform_layout(data: dict[str, np.ndarray], where: str) -> dict[str, np.ndarray]:
+    """``data`` without the slots that are absent in every sample, for users of one fixed layout
+    (a model trained without ``slots``, the mean-pose statistics).
+
+    Raises:
+        DataError: the samples have different layouts (``where`` names the data).
+    """
+    keep = int(data["present"].any(axis=0).sum())
+    if not data["present"][:, :keep].all():
+        counts = sorted({int(n) - 1 for n in data["present"].sum(axis=1)})
+        raise DataError(f"{where}: samples of several layouts ({counts} children); this needs a slots model")
+    out = dict(data)
+    for key in ("poses", "extents", "present"):
+        out[key] = data[key][:, :keep]
+    for key in ("axes", "pivots", "states"):
+        out[key] = data[key][:, : keep - 1]
+    return out

@@ -26,6 +26,7 @@ from dicart.model import (
     DICArtNet,
     DiscreteDiffusion,
     PoseTokenizer,
+    child_count,
     couple,
     load_network,
     point_normals,
@@ -227,11 +228,18 @@ class DICArtEstimator(Estimator):
         )
         rot, trans = m.tokenizer.decode_probs(probs.numpy())  # (H, P, 3, 3), (H, P, 3)
         kin = {k: v.numpy() for k, v in net.kinematics(g).items()}  # (H, J, ...)
+        meta: dict[str, object] = {"hypotheses": h}
+        if "presence" in kin:  # a slots model: keep the children it reads as there
+            p_child = 1.0 / (1.0 + np.exp(-kin["presence"].mean(axis=0)))  # (J,)
+            k = child_count(p_child, spec.child_counts)
+            rot, trans = rot[:, : k + 1], trans[:, : k + 1]
+            kin = {key: v[:, : k + 1] if key == "extents" else v[:, :k] for key, v in kin.items() if key != "presence"}
+            meta["presence"] = [round(float(q), 4) for q in p_child]
         parts, joints = to_estimate(spec, rot, trans, kin, centroid, net.config.axis_frame, self.coupling)
         back = make_pose(frame.T, np.zeros(3))  # model -> camera frame
         return ArticulationEstimate(
             obs.category,
             tuple(p.transformed(back) for p in parts),
             tuple(j.transformed(back) for j in joints),
-            {"latency_s": time.perf_counter() - t0, "hypotheses": h},
+            {"latency_s": time.perf_counter() - t0, **meta},
         )

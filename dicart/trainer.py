@@ -3,7 +3,8 @@
 :func:`train` runs, in order: :func:`load_training_data` (samples to tensors and targets),
 :func:`build_network` (seeded initial weights), :func:`resume` (from ``OUT/last.pt``, if there),
 then per epoch :func:`run_epoch` (the cosine :func:`learning_rate`, :func:`augment`,
-:func:`batch_losses`), :func:`validate`, :func:`save_epoch` and :func:`plot_curves`.
+:func:`batch_losses`), :func:`~dicart.validation.validate`, :func:`save_epoch` and
+:func:`~dicart.validation.plot_curves`.
 
 Every epoch saves ``OUT/last.pt`` (model, optimiser, epoch, config; resumed after a kill) and
 ``OUT/model.pt`` (weights and config: what the estimator loads; tensors and JSON text only, see
@@ -18,7 +19,7 @@ import json
 import math
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -26,13 +27,14 @@ import numpy as np
 import torch
 
 from dicart.checkpoint import TrainConfig, save_checkpoint
-from dicart.data import load_dataset
+from dicart.data import load_dataset, pad_parts, uniform_layout
 from dicart.errors import CheckpointError, ConfigError, DataError
 from dicart.frames import to_model_frame
 from dicart.model.diffusion import DiscreteDiffusion
 from dicart.model.kinematics import head_targets, kin_loss
-from dicart.model.network import DICArtNet, load_network, point_normals
+from dicart.model.network import DICArtNet, load_network, point_normals, warm_start
 from dicart.model.tokenizer import PoseTokenizer
+from dicart.validation import plot_curves, validate
 from harness.contract import CATEGORIES, CategorySpec, JointType
 
 HEAD_KEYS = ("axis", "pivot", "motion", "rest_dir", "rest_offset", "slide")
@@ -64,7 +66,8 @@ def prepare(
         and ``trans`` (N, P, 3) float64 part poses (translations relative to the centroid);
         ``tokens`` (N, P * 6); ``extents`` (N, P, 3); ``axis_cam`` (N, J, 3) camera-frame joint
         axes; the :data:`HEAD_KEYS` targets (N, J, 3), ``slide`` (N, J); with ``normals``,
-        ``normals`` (N, M, 3).
+        ``normals`` (N, M, 3); with ``present`` in ``data``, ``present`` (N, P) float32 (a
+        missing child's head targets are zeros).
     """
     pts = data["points"].astype(np.float64)
     centroid = pts.mean(axis=1)  # (N, 3)
@@ -72,9 +75,13 @@ def prepare(
     trans = poses[:, :, :3, 3] - centroid[:, None]
     tokens = tok.encode(poses[:, :, :3, :3], trans)
     heads: dict[str, list[Any]] = {k: [] for k in HEAD_KEYS}
+    present = data.get("present", np.ones(poses.shape[:2], dtype=bool))
+    absent = {k: np.zeros(() if k == "slide" else 3) for k in HEAD_KEYS}
     for i in range(len(pts)):
         per = [
-            head_targets(
+            absent
+            if not present[i, j + 1]
+            else head_targets(
                 poses[i, 0],
                 poses[i, j + 1],
                 joint_type,
@@ -96,6 +103,8 @@ def prepare(
         "axis_cam": torch.tensor(data["axes"], dtype=torch.float32),
     }
     out.update({k: torch.tensor(np.asarray(v), dtype=torch.float32) for k, v in heads.items()})
+    if "present" in data:
+        out["present"] = torch.tensor(present, dtype=torch.float32)
     if normals:
         out["normals"] = point_normals(torch.tensor(pts, dtype=torch.float32))
     return out
@@ -150,36 +159,53 @@ def batch_losses(
 
 @dataclasses.dataclass(frozen=True)
 class TrainingData:
-    """Prepared tensors (see :func:`prepare`) of the two splits and the train split's
-    ``dataset.json`` (None for a dataset without one)."""
+    """Prepared tensors (see :func:`prepare`) of the two splits and the training data's
+    ``dataset.json`` (None for a dataset without one; a list of them for several directories)."""
 
     train: dict[str, torch.Tensor]
     val: dict[str, torch.Tensor]
-    meta: dict[str, Any] | None
+    meta: Any
+
+
+def _dataset_meta(spec: CategorySpec, directory: Path) -> dict[str, Any] | None:
+    """A dataset's ``dataset.json`` (None without one), checked to be of the category."""
+    meta_path = Path(directory) / "dataset.json"
+    meta = json.loads(meta_path.read_text()) if meta_path.exists() else None
+    if meta is not None and meta.get("category") != spec.name:
+        raise DataError(f"{directory} holds {meta.get('category')!r} samples, the run trains a {spec.name!r} model")
+    return meta
 
 
 def load_training_data(
-    config: TrainConfig, spec: CategorySpec, train_dir: Path, val_dir: Path, tok: PoseTokenizer
+    config: TrainConfig,
+    spec: CategorySpec,
+    train_dirs: Sequence[Path],
+    val_dirs: Sequence[Path],
+    tok: PoseTokenizer,
 ) -> TrainingData:
-    """Read and prepare both splits (the first ``config.samples`` training samples, if set).
+    """Read, join and prepare both splits (the first ``config.samples`` training samples, if set):
+    padded to the category's largest layout for a ``slots`` run, else of one shared layout.
 
     Raises:
-        DataError: a split is missing, holds another category's samples, or the training
-            split holds fewer samples than asked for or than one batch.
+        DataError: a split is missing, holds another category's samples or a layout the run
+            cannot train, or the training split holds fewer samples than asked for or than one batch.
     """
-    raw = load_dataset(train_dir)
+    metas = [_dataset_meta(spec, d) for d in (*train_dirs, *val_dirs)][: len(train_dirs)]
+    names = ", ".join(str(d) for d in train_dirs)
+    raw = load_dataset(*train_dirs)
     if config.samples:
         if len(raw["points"]) < config.samples:
-            raise DataError(f"{train_dir} holds {len(raw['points'])} samples, the config asks for {config.samples}")
+            raise DataError(f"{names} holds {len(raw['points'])} samples, the config asks for {config.samples}")
         raw = {k: v[: config.samples] for k, v in raw.items()}
     if len(raw["points"]) < config.batch:
-        raise DataError(f"{train_dir} holds {len(raw['points'])} samples, fewer than one batch of {config.batch}")
-    meta_path = Path(train_dir) / "dataset.json"
-    meta = json.loads(meta_path.read_text()) if meta_path.exists() else None
-    if meta is not None and meta.get("category") != spec.name:
-        raise DataError(f"{train_dir} holds {meta.get('category')!r} samples, the run trains a {spec.name!r} model")
-    raw_val = load_dataset(val_dir)
-    for directory, d in ((train_dir, raw), (val_dir, raw_val)):
+        raise DataError(f"{names} holds {len(raw['points'])} samples, fewer than one batch of {config.batch}")
+    raw_val = load_dataset(*val_dirs)
+    split_names = (names, ", ".join(str(d) for d in val_dirs))
+    if config.slots:
+        raw, raw_val = (pad_parts(d, len(spec.parts)) for d in (raw, raw_val))
+    else:
+        raw, raw_val = (uniform_layout(d, w) for d, w in zip((raw, raw_val), split_names, strict=True))
+    for directory, d in zip(split_names, (raw, raw_val), strict=True):
         n, n_train = d["poses"].shape[1], raw["poses"].shape[1]
         if n - 1 not in spec.child_counts or n != n_train:
             raise DataError(f"{directory}: {n}-part samples; a {spec.name} has 1 + {spec.counts}, train {n_train}")
@@ -187,6 +213,7 @@ def load_training_data(
             raise DataError(f"{directory}: no camera extrinsics for the {config.frame!r} frame; rerun gen-data")
     raw, raw_val = to_model_frame(raw, config.frame), to_model_frame(raw_val, config.frame)
     train = prepare(raw, spec.joint_type, tok, config.normals)
+    meta = metas[0] if len(metas) == 1 else metas
     return TrainingData(train, prepare(raw_val, spec.joint_type, tok, config.normals), meta)
 
 
@@ -280,42 +307,6 @@ def run_epoch(
     return totals[0] / max(batches, 1), totals[1] / max(batches, 1)
 
 
-@torch.no_grad()
-def validate(
-    net: DICArtNet, diffusion: DiscreteDiffusion, tok: PoseTokenizer, val: dict[str, torch.Tensor], config: TrainConfig
-) -> dict[str, float]:
-    """Median rotation (deg) and translation (m) errors per part (``rot_deg_p``, ``trans_m_p``)
-    and axis errors (deg) per joint (``axis_deg_j``) on the first ``config.val_samples``
-    validation samples (refined decoding, flow reverse with a fixed seed; axes through the
-    decoded parent rotation)."""
-    from harness.metrics import axis_angle_error_deg, rotation_error_deg
-
-    net.eval()
-    n = min(config.val_samples, len(val["points"]))
-    memory, g = net.encode(val["points"][:n], val["normals"][:n] if "normals" in val else None)
-    gen = torch.Generator().manual_seed(0)
-    _, probs = diffusion.sample(
-        lambda x, t: net.denoise(x, t, memory, g), n, net.n_tokens, "flow", config.val_reverse_steps, gen
-    )
-    rot, trans = tok.decode_probs(probs.numpy())  # (n, P, 3, 3), (n, P, 3)
-    rot_gt, trans_gt = tok.decode(val["tokens"][:n].numpy())
-    out = {}
-    for p in range(net.config.n_parts):
-        out[f"rot_deg_{p}"] = float(
-            np.median([rotation_error_deg(a, b) for a, b in zip(rot[:, p], rot_gt[:, p], strict=True)])
-        )
-        out[f"trans_m_{p}"] = float(np.median(np.linalg.norm(trans[:, p] - trans_gt[:, p], axis=-1)))
-    axes = np.einsum("nij,nkj->nki", rot[:, 0], net.kinematics(g)["axis"].numpy())  # (n, J, 3) camera frame
-    for j in range(net.config.n_joints):
-        out[f"axis_deg_{j}"] = float(
-            np.median(
-                [axis_angle_error_deg(a, b) for a, b in zip(axes[:, j], val["axis_cam"][:n, j].numpy(), strict=True)]
-            )
-        )
-    net.train()
-    return out
-
-
 def save_epoch(
     out: Path,
     net: DICArtNet,
@@ -334,46 +325,28 @@ def save_epoch(
         fh.write(json.dumps(entry) + "\n")
 
 
-def plot_curves(out: Path) -> Path:
-    """``OUT/curves.png``: losses and validation errors per epoch, from ``OUT/log.jsonl``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    log = [json.loads(ln) for ln in (out / "log.jsonl").read_text().splitlines() if ln.strip()]
-    epochs = [e["epoch"] for e in log]
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
-    for key in ("token_loss", "kin_loss"):
-        axes[0].plot(epochs, [e[key] for e in log], label=key)
-    for prefix, ax, unit in (("rot_deg_", axes[1], "deg"), ("axis_deg_", axes[1], "deg"), ("trans_m_", axes[2], "m")):
-        for key in sorted(k for k in log[-1] if k.startswith(prefix)):
-            ax.plot(epochs, [e.get(key, np.nan) for e in log], label=key)
-        ax.set_ylabel(f"validation median ({unit})")
-    for ax in axes:
-        ax.set_yscale("log" if ax is not axes[0] else "linear")
-        ax.set_xlabel("epoch")
-        ax.legend(fontsize=7)
-    fig.tight_layout()
-    path = out / "curves.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
-
-
-def train(config: TrainConfig, train_dir: Path, val_dir: Path, out: Path, log: Callable[[str], None] = print) -> Path:
+def train(
+    config: TrainConfig,
+    train_dir: Path | Sequence[Path],
+    val_dir: Path | Sequence[Path],
+    out: Path,
+    log: Callable[[str], None] = print,
+) -> Path:
     """Train (or resume) into ``out``; returns the path of ``model.pt``.
 
     Args:
-        config: The run.
-        train_dir, val_dir: ``apeloop gen-data`` output of the train and the val split.
+        config: The run (a fresh one starts from ``config.init``'s weights, if set).
+        train_dir, val_dir: ``apeloop gen-data`` output of the train and the val split (or
+            several, joined).
         out: Run directory (created; resumed from if it holds ``last.pt``).
         log: Called with one line per epoch (JSON) and on resuming.
     """
     spec = category_spec(config.category)
     tok = PoseTokenizer(config.bins, config.trans_range)
     diffusion = DiscreteDiffusion(config.bins, config.steps, config.uniform_mix)
-    data = load_training_data(config, spec, train_dir, val_dir, tok)
+    train_dirs = [train_dir] if isinstance(train_dir, (str, Path)) else list(train_dir)
+    val_dirs = [val_dir] if isinstance(val_dir, (str, Path)) else list(val_dir)
+    data = load_training_data(config, spec, train_dirs, val_dirs, tok)
     out.mkdir(parents=True, exist_ok=True)
     net = build_network(config, int(data.train["rot"].shape[1]))
     opt: torch.optim.Optimizer = torch.optim.Adam(net.parameters(), lr=config.lr)
@@ -381,6 +354,9 @@ def train(config: TrainConfig, train_dir: Path, val_dir: Path, out: Path, log: C
     resumed = resume(out, config, log)
     if resumed is not None:
         net, opt, start = resumed
+    elif config.init:
+        warm_start(net, load_network(config.init, spec.name)[0])
+        log(f"starting from the weights of {config.init}")
     n = len(data.train["points"])
     record = {"data": json.dumps({"dataset": data.meta, "samples": n})}
     for epoch in range(start, config.epochs):

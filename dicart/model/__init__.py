@@ -14,10 +14,12 @@ from dicart.model.network import (
     MOMENT_SCALE,
     DICArtNet,
     PointEncoder,
+    child_count,
     load_network,
     point_moments,
     point_normals,
     timestep_embedding,
+    warm_start,
 )
 from dicart.model.tokenizer import EULER, PERIODIC, TOKENS_PER_PART, PoseTokenizer
 
@@ -32,6 +34,7 @@ __all__ = [
     "DiscreteDiffusion",
     "PointEncoder",
     "PoseTokenizer",
+    "child_count",
     "couple",
     "direction_loss",
     "head_targets",
@@ -41,4 +44,5 @@ __all__ = [
     "point_normals",
     "signed_angle",
     "timestep_embedding",
+    "warm_start",
 ]

@@ -111,12 +111,25 @@ def head_targets(
     }
 
 
-def direction_loss(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+def direction_loss(a: torch.Tensor, b: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
     """Mean Euclidean distance of unit vectors (..., 3), 2 sin(angle / 2): linear in the angle
     near the optimum (1 - cos is quadratic there, and its vanishing gradient left directions at
     a few degrees) and monotone in it, so it has no local minimum on the sphere but the target
-    (an L1 distance has them, the antipode of an axis-aligned target among them)."""
-    return (a - b).norm(dim=-1).mean()
+    (an L1 distance has them, the antipode of an axis-aligned target among them). With ``mask``
+    (the leading dimensions, 1 where the vector counts), the mean over the counted ones."""
+    return _mean((a - b).norm(dim=-1), mask)
+
+
+def _mean(x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+    """The mean of ``x``; with ``mask`` (x's leading dimensions), over the masked-in entries."""
+    if mask is None:
+        return x.mean()
+    m = mask.to(x.dtype).reshape(*mask.shape, *([1] * (x.dim() - mask.dim()))).expand_as(x)
+    return (x * m).sum() / m.sum().clamp(min=1.0)
+
+
+def _l1(a: torch.Tensor, b: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+    return F.l1_loss(a, b) if mask is None else _mean((a - b).abs(), mask)
 
 
 def kin_loss(
@@ -127,7 +140,9 @@ def kin_loss(
     Args:
         pred: :meth:`DICArtNet.kinematics` of a batch of B samples.
         batch: The batch's targets (:func:`dicart.trainer.prepare`: the :func:`head_targets`
-            stacked, ``extents`` and the part rotations ``rot`` (B, P, 3, 3)).
+            stacked, ``extents`` and the part rotations ``rot`` (B, P, 3, 3)); for a slots
+            network ``present`` (B, P): a missing child's joint and extents are left out, and
+            ``pred["presence"]`` is scored against it (binary cross-entropy).
         kind: The joint type.
         rot_weight: Weight of the distance of ``pred["rot6"]`` (if there) to the parent's
             first two rotation columns.
@@ -135,19 +150,25 @@ def kin_loss(
     Returns:
         A scalar: direction losses of the unit vectors, L1 of the rest.
     """
+    parts = batch["present"] if "presence" in pred else None
+    joints = None if parts is None else parts[:, 1:]
     loss = (
-        direction_loss(pred["axis"], batch["axis"])
-        + F.l1_loss(pred["pivot"], batch["pivot"])
-        + F.l1_loss(pred["rest_offset"], batch["rest_offset"])
+        direction_loss(pred["axis"], batch["axis"], joints)
+        + _l1(pred["pivot"], batch["pivot"], joints)
+        + _l1(pred["rest_offset"], batch["rest_offset"], joints)
     )
-    loss = loss + F.l1_loss(pred["extents"], batch["extents"])
+    loss = loss + _l1(pred["extents"], batch["extents"], parts)
     if kind == "revolute":
         loss = (
-            loss + direction_loss(pred["motion"], batch["motion"]) + direction_loss(pred["rest_dir"], batch["rest_dir"])
+            loss
+            + direction_loss(pred["motion"], batch["motion"], joints)
+            + direction_loss(pred["rest_dir"], batch["rest_dir"], joints)
         )
     else:
-        loss = loss + F.l1_loss(pred["slide"], batch["slide"])
+        loss = loss + _l1(pred["slide"], batch["slide"], joints)
     if "rot6" in pred:  # the parent's first two rotation columns, camera frame
         target = batch["rot"][:, 0, :, :2].transpose(1, 2).reshape(-1, 6).to(pred["rot6"].dtype)  # (B, 6)
         loss = loss + rot_weight * (pred["rot6"] - target).norm(dim=-1).mean()
+    if joints is not None:
+        loss = loss + F.binary_cross_entropy_with_logits(pred["presence"], joints.to(pred["presence"].dtype))
     return loss

@@ -6,9 +6,12 @@ Plain PyTorch, no custom kernels, sized to train on a laptop CPU. Its sizes are 
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Iterable
 from pathlib import Path
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -95,7 +98,8 @@ class DICArtNet(nn.Module):
         the rest direction of b in the parent's canonical frame; ``rest_offset`` (J, 3) the
         child's closed-state box centre in the parent frame; ``slide`` (J,) prismatic state;
         ``extents`` (P, 3) box half-sizes; with ``rot_head``, ``rot6`` (6,) the parent's
-        camera-frame rotation, its first two columns (a training signal for the encoder only).
+        camera-frame rotation, its first two columns (a training signal for the encoder only);
+        with ``slots``, ``presence`` (J,) a logit per child slot that the object has that child.
     """
 
     def __init__(self, config: NetConfig, steps: int) -> None:
@@ -126,6 +130,7 @@ class DICArtNet(nn.Module):
             nn.GELU(),
             nn.Linear(hidden, j * 16 + p * 3 + (6 if c.rot_head else 0)),
         )
+        self.presence = nn.Linear(2 * c.point_width, j) if c.slots else None
         nn.init.normal_(self.pos_embed, std=0.02)
 
     @property
@@ -174,15 +179,70 @@ class DICArtNet(nn.Module):
         j, p = c.n_joints, c.n_parts
         raw = self.kin_head(g)  # (B, J*16 + P*3 [+ 6])
         jr = raw[:, : j * 16].reshape(-1, j, 16)  # (B, J, 16): axis, pivot, motion, rest_dir, rest_offset, slide
-        return {
-            "axis": nn.functional.normalize(jr[..., 0:3], dim=-1),
-            "pivot": jr[..., 3:6],
-            "motion": nn.functional.normalize(jr[..., 6:9], dim=-1),
-            "rest_dir": nn.functional.normalize(jr[..., 9:12], dim=-1),
-            "rest_offset": jr[..., 12:15],
-            "slide": jr[..., 15],
-            "extents": nn.functional.softplus(raw[:, j * 16 : j * 16 + p * 3].reshape(-1, p, 3)) + 1e-3,
-        } | ({"rot6": raw[:, j * 16 + p * 3 :]} if c.rot_head else {})
+        return (
+            {
+                "axis": nn.functional.normalize(jr[..., 0:3], dim=-1),
+                "pivot": jr[..., 3:6],
+                "motion": nn.functional.normalize(jr[..., 6:9], dim=-1),
+                "rest_dir": nn.functional.normalize(jr[..., 9:12], dim=-1),
+                "rest_offset": jr[..., 12:15],
+                "slide": jr[..., 15],
+                "extents": nn.functional.softplus(raw[:, j * 16 : j * 16 + p * 3].reshape(-1, p, 3)) + 1e-3,
+            }
+            | ({"rot6": raw[:, j * 16 + p * 3 :]} if c.rot_head else {})
+            | ({"presence": self.presence(g)} if self.presence is not None else {})
+        )
+
+
+def child_count(presence: np.ndarray, counts: Iterable[int]) -> int:
+    """The most likely number of children among ``counts`` from the presence probabilities
+    (J,) of the child slots, children being a prefix of the slots (``docs/parts.md``): the
+    count k maximising sum_{j<k} log p_j + sum_{j>=k} log(1 - p_j)."""
+    p = np.clip(np.asarray(presence, dtype=np.float64), 1e-9, 1 - 1e-9)
+    score = {k: float(np.log(p[:k]).sum() + np.log1p(-p[k:]).sum()) for k in counts}
+    return max(score, key=lambda k: score[k])
+
+
+def _grow(src: torch.Tensor, n_old: int, n_new: int, width: int, dim: int = 0) -> torch.Tensor:
+    """``src``'s ``dim`` laid out as ``n_old`` blocks of ``width``, resized to ``n_new`` blocks: the
+    first blocks kept, new ones copies of the last (a new drawer slot starts as the last drawer)."""
+    blocks = list(src.split(width, dim=dim))[:n_old]
+    blocks = blocks[:n_new] + [blocks[-1]] * max(n_new - n_old, 0)
+    return torch.cat(blocks, dim=dim)
+
+
+def warm_start(net: DICArtNet, source: DICArtNet) -> None:
+    """Load ``source``'s weights into ``net`` where they fit: the same sizes but for the number
+    of parts. Per-part blocks (position embeddings, the kinematic head's rows per joint and per
+    part) are kept for the parts both have, and a slot ``source`` lacks starts as its last one;
+    the presence head, which ``source`` may lack, keeps its fresh weights.
+
+    Raises:
+        CheckpointError: the two differ in anything but the number of parts and ``slots``.
+    """
+
+    def sizes(config: NetConfig) -> NetConfig:
+        return dataclasses.replace(config, n_parts=2, slots=False)
+
+    if sizes(net.config) != sizes(source.config):
+        raise CheckpointError(f"cannot start from a network of other sizes: {source.config} for {net.config}")
+    p0, p1 = source.config.n_parts, net.config.n_parts
+    j0, j1 = p0 - 1, p1 - 1
+    state = source.state_dict()
+    pos = state["pos_embed"]
+    state["pos_embed"] = _grow(pos, p0, p1, TOKENS_PER_PART, dim=1)
+    last = f"kin_head.{len(net.kin_head) - 1}"
+    for suffix in ("weight", "bias"):
+        w = state[f"{last}.{suffix}"]
+        rest = w[j0 * 16 + p0 * 3 :]
+        state[f"{last}.{suffix}"] = torch.cat(
+            [_grow(w[: j0 * 16], j0, j1, 16), _grow(w[j0 * 16 : j0 * 16 + p0 * 3], p0, p1, 3), rest]
+        )
+    for key in [k for k in state if k.startswith("presence.")]:
+        del state[key]
+    own = net.state_dict()
+    own.update(state)
+    net.load_state_dict(own)
 
 
 def load_network(path: Path | str, category: str | None = None) -> tuple[DICArtNet, Checkpoint]:

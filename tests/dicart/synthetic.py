@@ -36,10 +36,14 @@ def _box_points(pose: np.ndarray, ext: np.ndarray, n: int, rng: np.random.Genera
     return local @ pose[:3, :3].T + pose[:3, 3]
 
 
-def sample(category: str, rng: np.random.Generator, n_points: int) -> dict[str, np.ndarray]:
+def sample(
+    category: str, rng: np.random.Generator, n_points: int, children: int | None = None
+) -> dict[str, np.ndarray]:
     """One sample's arrays (points (M, 3), labels (M,), poses (P, 4, 4), extents (P, 3), axes,
-    pivots (J, 3), states (J,)), camera frame, and the camera's extrinsics (4, 4)."""
+    pivots (J, 3), states (J,)), camera frame, and the camera's extrinsics (4, 4); a drawer has
+    ``children`` drawers (default 3), stacked from the top."""
     n_parts, kind = LAYOUTS[category]
+    n_parts = n_parts if children is None else children + 1
     camera = Rotation.from_euler("x", -np.pi / 2 - rng.uniform(0.4, 1.0))  # looking down at the object
     r_p = (camera * Rotation.from_euler("zxy", [rng.uniform(-np.pi, np.pi), *rng.normal(0, 0.05, 2)])).as_matrix()
     t_p = np.array([0.0, 0.0, 1.0]) + rng.normal(0, 0.05, 3)
@@ -80,11 +84,30 @@ def sample(category: str, rng: np.random.Generator, n_points: int) -> dict[str, 
     }
 
 
-def write_dataset(directory: Path, category: str, samples: int, n_points: int = 64, seed: int = 0) -> Path:
-    """Write ``samples`` synthetic samples as one shard with its ``dataset.json``; returns ``directory``."""
+def write_dataset(
+    directory: Path,
+    category: str,
+    samples: int,
+    n_points: int = 64,
+    seed: int = 0,
+    children: tuple[int, ...] = (),
+) -> Path:
+    """Write ``samples`` synthetic samples as one shard with its ``dataset.json``; returns
+    ``directory``. With ``children``, sample i has ``children[i % len(children)]`` children, and
+    the arrays are padded to the largest layout with a ``present`` mask, as gen-data writes them."""
     directory.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng([seed, samples, n_points])
-    rows = [sample(category, rng, n_points) for _ in range(samples)]
+    counts = [children[i % len(children)] if children else None for i in range(samples)]
+    rows = [sample(category, rng, n_points, c) for c in counts]
+    if children:
+        n_max = max(children) + 1
+        for r in rows:
+            p = len(r["poses"])
+            r["present"] = np.arange(n_max) < p
+            r["poses"] = np.concatenate([r["poses"], np.repeat(r["poses"][:1], n_max - p, axis=0)])
+            for key in ("extents", "axes", "pivots", "states"):
+                v = r[key]
+                r[key] = np.concatenate([v, np.zeros((n_max - p, *v.shape[1:]), v.dtype)])
     arrays = {k: np.stack([r[k] for r in rows]) for k in rows[0]}
     arrays["seeds"] = np.arange(samples)
     arrays["noisy"] = np.zeros(samples, dtype=bool)

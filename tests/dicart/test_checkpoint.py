@@ -85,7 +85,7 @@ def test_a_net_config_without_an_axis_frame_is_an_old_camera_frame_one(tmp_path:
 def test_the_defaults_of_the_two_configs_agree() -> None:
     train, net = TrainConfig("drawer"), NetConfig()
     shared = {f.name for f in dataclasses.fields(TrainConfig)} & {f.name for f in dataclasses.fields(NetConfig)}
-    assert shared == {"bins", "memory_points", "normals", "moments"}
+    assert shared == {"bins", "memory_points", "normals", "moments", "slots"}
     assert all(getattr(train, k) == getattr(net, k) for k in shared)
     assert net.rot_head == (train.rot_weight > 0)
     assert train.net_config(4) == net

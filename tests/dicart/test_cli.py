@@ -31,11 +31,20 @@ BEFORE: dict[str, tuple[list[str], dict[str, Any]]] = {
     ),
     "train": (
         ["--category", "laptop", "--data", "T", "--val", "V", "--out", "O"],
-        {"category": "laptop", "data": "T", "val": "V", "epochs": 60, "samples": 0, "normals": True, "moments": True}
+        {
+            "category": "laptop",
+            "data": ["T"],
+            "val": ["V"],
+            "epochs": 60,
+            "samples": 0,
+            "normals": True,
+            "moments": True,
+        }
         | {"rot_weight": 1.0, "memory_points": 128, "batch": 64, "seed": 0, "threads": 2, "out": "O"}
         # added since: what training depends on, each a TrainConfig field of the same default
         | {"lr": 1e-3, "lr_min": 1e-5, "aug_deg": 10.0, "uniform_mix": 0.1, "score_clean": True}
-        | {"label_sigma": 1.0, "frame": "gravity"},
+        | {"label_sigma": 1.0, "frame": "gravity", "slots": False, "init": ""},
+        # --data and --val now take several directories (joined)
     ),
     "fit-mean-pose": (["--category", "drawer", "--data", "D"], {"category": "drawer", "data": "D", "out": None}),
     "bench-dicart": (
@@ -75,7 +84,7 @@ def test_categories_are_the_registered_ones() -> None:
         parser.parse_args(["gen-data", "--category", "chair", "--samples", "1", "--out", "D"])
     args = parser.parse_args(["train", "--category", "drawer", "--data", "T", "--val", "V", "--out", "O"])
     shared = [k for k in vars(args) if k in {f.name for f in dataclasses.fields(TrainConfig)} and k != "category"]
-    assert len(shared) == 15
+    assert len(shared) == 17
     assert {k: getattr(args, k) for k in shared} == {k: getattr(TrainConfig("drawer"), k) for k in shared}
 
 
