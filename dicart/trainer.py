@@ -15,6 +15,7 @@ Every epoch saves ``OUT/last.pt`` (model, optimiser, epoch, config; resumed afte
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import math
 import os
@@ -358,7 +359,10 @@ def train(
         warm_start(net, load_network(config.init, spec.name)[0])
         log(f"starting from the weights of {config.init}")
     n = len(data.train["points"])
-    record = {"data": json.dumps({"dataset": data.meta, "samples": n})}
+    about: dict[str, Any] = {"dataset": data.meta, "samples": n}
+    if config.init:  # which weights the run started from
+        about["init_sha256"] = hashlib.sha256(Path(config.init).read_bytes()).hexdigest()
+    record = {"data": json.dumps(about)}
     for epoch in range(start, config.epochs):
         t0 = time.time()
         token_loss, kinematic_loss = run_epoch(net, opt, diffusion, tok, data.train, config, spec.joint_type, epoch)

@@ -3,6 +3,7 @@ head, the child count the estimator reads, and starting from a fixed-layout chec
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from pathlib import Path
@@ -181,7 +182,9 @@ def test_a_slots_model_trains_on_mixed_layouts_and_reports_the_layout_it_reads(
     assert {f"trans_m_{p}" for p in range(5)} <= set(entry)  # every slot has samples with it
     net, ckpt = load_network(path, "drawer")
     assert net.config.n_parts == 5 and net.config.slots and ckpt.train.init == str(fixed)
-    assert len(json.loads(ckpt.extra["data"])["dataset"]) == 2  # both training datasets recorded
+    about = json.loads(ckpt.extra["data"])
+    assert len(about["dataset"]) == 2  # both training datasets recorded, and the weights it started from
+    assert about["init_sha256"] == hashlib.sha256(fixed.read_bytes()).hexdigest()
     # the estimator reports the children the presence head reads, in the category's order
     est = DICArtEstimator(checkpoint=str(path), steps=3)
     loaded = est._model(DRAWER)
