@@ -97,6 +97,17 @@ def to_estimate(
     return tuple(parts), tuple(joints)
 
 
+def _keep_children(key: str, head: np.ndarray, k: int) -> np.ndarray:
+    """A kinematic head's output (H, ...) for the root and the first ``k`` children only."""
+    if key == "extents":  # per part
+        return head[:, : k + 1]
+    return head[:, :k] if key in JOINT_HEADS else head
+
+
+JOINT_HEADS = ("axis", "pivot", "motion", "rest_dir", "rest_offset", "slide")
+"""The kinematic heads with one output per joint."""
+
+
 @dataclasses.dataclass(frozen=True)
 class LoadedModel:
     """A category's network (in eval mode) with its training configuration, tokenizer and
@@ -216,7 +227,8 @@ class DICArtEstimator(Estimator):
         centroid = pts.mean(axis=0)
         x = torch.tensor(pts - centroid, dtype=torch.float32)[None].expand(h, -1, -1)  # (H, N, 3)
         normals = point_normals(torch.tensor(pts, dtype=torch.float32)[None]) if net.config.normals else None
-        memory, g = net.encode(x, None if normals is None else normals.expand(h, -1, -1))
+        f, g = net.features(x, None if normals is None else normals.expand(h, -1, -1))
+        memory = net.memory(f)
         _, probs = m.diffusion.sample(
             lambda xt, t: net.denoise(xt, t, memory, g),
             h,
@@ -229,11 +241,11 @@ class DICArtEstimator(Estimator):
         rot, trans = m.tokenizer.decode_probs(probs.numpy())  # (H, P, 3, 3), (H, P, 3)
         kin = {k: v.numpy() for k, v in net.kinematics(g).items()}  # (H, J, ...)
         meta: dict[str, object] = {"hypotheses": h}
-        if "presence" in kin:  # a slots model: keep the children it reads as there
-            p_child = 1.0 / (1.0 + np.exp(-kin["presence"].mean(axis=0)))  # (J,)
+        if net.config.slots:  # keep the children the network sees
+            p_child = net.presence(f[:1]).numpy()[0]  # (J,): every hypothesis reads the same cloud
             k = child_count(p_child, spec.child_counts)
             rot, trans = rot[:, : k + 1], trans[:, : k + 1]
-            kin = {key: v[:, : k + 1] if key == "extents" else v[:, :k] for key, v in kin.items() if key != "presence"}
+            kin = {key: _keep_children(key, v, k) for key, v in kin.items()}
             meta["presence"] = [round(float(q), 4) for q in p_child]
         parts, joints = to_estimate(spec, rot, trans, kin, centroid, net.config.axis_frame, self.coupling)
         back = make_pose(frame.T, np.zeros(3))  # model -> camera frame

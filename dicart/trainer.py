@@ -51,7 +51,7 @@ def category_spec(name: str) -> CategorySpec:
 
 
 def prepare(
-    data: dict[str, np.ndarray], joint_type: JointType, tok: PoseTokenizer, normals: bool = True
+    data: dict[str, np.ndarray], joint_type: JointType, tok: PoseTokenizer, normals: bool = True, labels: bool = False
 ) -> dict[str, torch.Tensor]:
     """Network inputs and targets of a dataset (see :func:`dicart.data.load_dataset`).
 
@@ -68,7 +68,8 @@ def prepare(
         ``tokens`` (N, P * 6); ``extents`` (N, P, 3); ``axis_cam`` (N, J, 3) camera-frame joint
         axes; the :data:`HEAD_KEYS` targets (N, J, 3), ``slide`` (N, J); with ``normals``,
         ``normals`` (N, M, 3); with ``present`` in ``data``, ``present`` (N, P) float32 (a
-        missing child's head targets are zeros).
+        missing child's head targets are zeros); with ``labels``, ``labels`` (N, M) int64, the
+        points' part indices.
     """
     pts = data["points"].astype(np.float64)
     centroid = pts.mean(axis=1)  # (N, 3)
@@ -106,6 +107,8 @@ def prepare(
     out.update({k: torch.tensor(np.asarray(v), dtype=torch.float32) for k, v in heads.items()})
     if "present" in data:
         out["present"] = torch.tensor(present, dtype=torch.float32)
+    if labels:
+        out["labels"] = torch.tensor(data["labels"].astype(np.int64))
     if normals:
         out["normals"] = point_normals(torch.tensor(pts, dtype=torch.float32))
     return out
@@ -147,14 +150,19 @@ def batch_losses(
     kind: JointType,
     gen: torch.Generator,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Token loss and kinematic loss of one batch: a step t ~ U{1..T} per sample, x_t ~ q(x_t | x_0)."""
+    """Token loss and kinematic loss of one batch: a step t ~ U{1..T} per sample, x_t ~ q(x_t | x_0);
+    for a slots network the kinematic loss includes the points' segmentation into part slots."""
     t = torch.randint(1, config.steps + 1, (len(batch["tokens"]),), generator=gen)
     xt = diffusion.q_sample(batch["tokens"], t, gen)
-    memory, g = net.encode(batch["points"], batch.get("normals"))
-    logits = net.denoise(xt, t, memory, g)
+    f, g = net.features(batch["points"], batch.get("normals"))
+    logits = net.denoise(xt, t, net.memory(f), g)
     labels = tok.soft_labels(batch["tokens"], config.label_sigma)
     l_tok = diffusion.loss(logits, batch["tokens"], xt, t, labels, config.score_clean)
-    l_kin = kin_loss(net.kinematics(g), batch, kind, config.rot_weight)
+    present = batch["present"] if net.config.slots else None
+    l_kin = kin_loss(net.kinematics(g), batch, kind, config.rot_weight, present)
+    if net.config.slots:  # the points' part slots (a missing child's slot owns no point)
+        seg = net.segment(f)
+        l_kin = l_kin + torch.nn.functional.cross_entropy(seg.flatten(0, 1), batch["labels"].flatten(), ignore_index=-1)
     return l_tok, l_kin
 
 
@@ -213,9 +221,9 @@ def load_training_data(
         if config.frame != "camera" and "extrinsics" not in d:  # data written before gen-data stored them
             raise DataError(f"{directory}: no camera extrinsics for the {config.frame!r} frame; rerun gen-data")
     raw, raw_val = to_model_frame(raw, config.frame), to_model_frame(raw_val, config.frame)
-    train = prepare(raw, spec.joint_type, tok, config.normals)
+    train = prepare(raw, spec.joint_type, tok, config.normals, config.slots)
     meta = metas[0] if len(metas) == 1 else metas
-    return TrainingData(train, prepare(raw_val, spec.joint_type, tok, config.normals), meta)
+    return TrainingData(train, prepare(raw_val, spec.joint_type, tok, config.normals, config.slots), meta)
 
 
 def build_network(config: TrainConfig, n_parts: int) -> DICArtNet:

@@ -28,12 +28,14 @@ def validate(
     and axis errors (deg) per joint (``axis_deg_j``) on the first ``config.val_samples``
     validation samples (refined decoding, flow reverse with a fixed seed; axes through the
     decoded parent rotation), over the samples that have the part; for a slots network also
-    ``layout_acc``, the share of samples whose child count :func:`child_count` reads right."""
+    ``layout_acc``, the share of samples whose child count :func:`child_count` reads right, and
+    ``seg_acc``, the share of points given their own part's slot."""
     from harness.metrics import axis_angle_error_deg, rotation_error_deg
 
     net.eval()
     n = min(config.val_samples, len(val["points"]))
-    memory, g = net.encode(val["points"][:n], val["normals"][:n] if "normals" in val else None)
+    f, g = net.features(val["points"][:n], val["normals"][:n] if "normals" in val else None)
+    memory = net.memory(f)
     gen = torch.Generator().manual_seed(0)
     _, probs = diffusion.sample(
         lambda x, t: net.denoise(x, t, memory, g), n, net.n_tokens, "flow", config.val_reverse_steps, gen
@@ -60,9 +62,11 @@ def validate(
                 ]
             )
         )
-    if "presence" in kin:
-        counts = [child_count(q, range(1, net.config.n_parts)) for q in torch.sigmoid(kin["presence"]).numpy()]
+    if net.config.slots:
+        counts = [child_count(q, range(1, net.config.n_parts)) for q in net.presence(f).numpy()]
         out["layout_acc"] = float(np.mean(np.array(counts) == present[:, 1:].sum(axis=1)))
+        seg = net.segment(f).argmax(dim=-1)
+        out["seg_acc"] = float((seg == val["labels"][:n]).float().mean())
     net.train()
     return out
 

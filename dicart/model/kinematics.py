@@ -133,24 +133,28 @@ def _l1(a: torch.Tensor, b: torch.Tensor, mask: torch.Tensor | None) -> torch.Te
 
 
 def kin_loss(
-    pred: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], kind: str, rot_weight: float = 0.0
+    pred: dict[str, torch.Tensor],
+    batch: dict[str, torch.Tensor],
+    kind: str,
+    rot_weight: float = 0.0,
+    present: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Regression loss of the kinematic heads against their targets.
 
     Args:
         pred: :meth:`DICArtNet.kinematics` of a batch of B samples.
         batch: The batch's targets (:func:`dicart.trainer.prepare`: the :func:`head_targets`
-            stacked, ``extents`` and the part rotations ``rot`` (B, P, 3, 3)); for a slots
-            network ``present`` (B, P): a missing child's joint and extents are left out, and
-            ``pred["presence"]`` is scored against it (binary cross-entropy).
+            stacked, ``extents`` and the part rotations ``rot`` (B, P, 3, 3)).
         kind: The joint type.
         rot_weight: Weight of the distance of ``pred["rot6"]`` (if there) to the parent's
             first two rotation columns.
+        present: (B, P) 1 where the sample has the part (a slots network): a missing child's
+            joint and extents are left out of the means.
 
     Returns:
         A scalar: direction losses of the unit vectors, L1 of the rest.
     """
-    parts = batch["present"] if "presence" in pred else None
+    parts = present
     joints = None if parts is None else parts[:, 1:]
     loss = (
         direction_loss(pred["axis"], batch["axis"], joints)
@@ -169,6 +173,4 @@ def kin_loss(
     if "rot6" in pred:  # the parent's first two rotation columns, camera frame
         target = batch["rot"][:, 0, :, :2].transpose(1, 2).reshape(-1, 6).to(pred["rot6"].dtype)  # (B, 6)
         loss = loss + rot_weight * (pred["rot6"] - target).norm(dim=-1).mean()
-    if joints is not None:
-        loss = loss + F.binary_cross_entropy_with_logits(pred["presence"], joints.to(pred["presence"].dtype))
     return loss

@@ -39,6 +39,9 @@ def point_normals(points: torch.Tensor, k: int = 16, chunk: int = 32) -> torch.T
     return torch.cat(out)
 
 
+PRESENCE_POINTS = 8
+"""Points a child slot needs, confidently its own, to be present (see :meth:`DICArtNet.presence`)."""
+
 MOMENT_SCALE = 4.0  # centred coordinates (tenths of a metre) scaled to about unit size before pooling
 
 
@@ -99,7 +102,9 @@ class DICArtNet(nn.Module):
         child's closed-state box centre in the parent frame; ``slide`` (J,) prismatic state;
         ``extents`` (P, 3) box half-sizes; with ``rot_head``, ``rot6`` (6,) the parent's
         camera-frame rotation, its first two columns (a training signal for the encoder only);
-        with ``slots``, ``presence`` (J,) a logit per child slot that the object has that child.
+        With ``slots`` the network also segments the points into its part slots
+        (:meth:`segment`), and a child slot is present when points are confidently its own
+        (:meth:`presence`).
     """
 
     def __init__(self, config: NetConfig, steps: int) -> None:
@@ -130,7 +135,7 @@ class DICArtNet(nn.Module):
             nn.GELU(),
             nn.Linear(hidden, j * 16 + p * 3 + (6 if c.rot_head else 0)),
         )
-        self.presence = nn.Linear(2 * c.point_width, j) if c.slots else None
+        self.seg = nn.Linear(c.point_width, p) if c.slots else None
         nn.init.normal_(self.pos_embed, std=0.02)
 
     @property
@@ -154,15 +159,38 @@ class DICArtNet(nn.Module):
             ) from exc
         return net
 
-    def encode(self, points: torch.Tensor, normals: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        """Point features (B, M, width) for cross-attention and the global feature (B, 2C) of
-        centred points (B, N, 3) and, for a network with ``normals``, their normals (B, N, 3)."""
+    def features(self, points: torch.Tensor, normals: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per-point features (B, N, C) and the global feature (B, 2C) of centred points
+        (B, N, 3) and, for a network with ``normals``, their normals (B, N, 3)."""
         if self.config.normals:
             if normals is None:
                 raise ConfigError("this network reads surface normals beside the points; pass them too")
             points = torch.cat([points, normals], dim=-1)
         f, g = self.points(points)  # (B, N, C), (B, 2C)
-        return self.point_proj(f[:, : self.config.memory_points]), g  # (B, M, W): a random subset
+        return f, g
+
+    def memory(self, f: torch.Tensor) -> torch.Tensor:
+        """The point features (B, M, width) the tokens cross-attend to: the first M (points arrive shuffled)."""
+        return self.point_proj(f[:, : self.config.memory_points])
+
+    def encode(self, points: torch.Tensor, normals: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`memory` and the global feature (B, 2C) of the points (see :meth:`features`)."""
+        f, g = self.features(points, normals)
+        return self.memory(f), g
+
+    def segment(self, f: torch.Tensor) -> torch.Tensor:
+        """Part-slot logits (B, N, P) of every point (a slots network), from :meth:`features`."""
+        if self.seg is None:
+            raise ConfigError("only a slots network segments its points")
+        return self.seg(f)
+
+    def presence(self, f: torch.Tensor) -> torch.Tensor:
+        """Per child slot (B, J), the :data:`PRESENCE_POINTS`-th largest probability any point has
+        of being that child's: near 1 when that many points are confidently the child's, so a
+        few stray points do not make a child."""
+        prob = torch.softmax(self.segment(f), dim=-1)[..., 1:]  # (B, N, J)
+        k = min(PRESENCE_POINTS, prob.shape[1])
+        return prob.topk(k, dim=1).values[:, k - 1]
 
     def denoise(self, xt: torch.Tensor, t: torch.Tensor, memory: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
         """x0 logits (B, L, K) for tokens x_t (B, L) at steps t (B,)."""
@@ -179,19 +207,15 @@ class DICArtNet(nn.Module):
         j, p = c.n_joints, c.n_parts
         raw = self.kin_head(g)  # (B, J*16 + P*3 [+ 6])
         jr = raw[:, : j * 16].reshape(-1, j, 16)  # (B, J, 16): axis, pivot, motion, rest_dir, rest_offset, slide
-        return (
-            {
-                "axis": nn.functional.normalize(jr[..., 0:3], dim=-1),
-                "pivot": jr[..., 3:6],
-                "motion": nn.functional.normalize(jr[..., 6:9], dim=-1),
-                "rest_dir": nn.functional.normalize(jr[..., 9:12], dim=-1),
-                "rest_offset": jr[..., 12:15],
-                "slide": jr[..., 15],
-                "extents": nn.functional.softplus(raw[:, j * 16 : j * 16 + p * 3].reshape(-1, p, 3)) + 1e-3,
-            }
-            | ({"rot6": raw[:, j * 16 + p * 3 :]} if c.rot_head else {})
-            | ({"presence": self.presence(g)} if self.presence is not None else {})
-        )
+        return {
+            "axis": nn.functional.normalize(jr[..., 0:3], dim=-1),
+            "pivot": jr[..., 3:6],
+            "motion": nn.functional.normalize(jr[..., 6:9], dim=-1),
+            "rest_dir": nn.functional.normalize(jr[..., 9:12], dim=-1),
+            "rest_offset": jr[..., 12:15],
+            "slide": jr[..., 15],
+            "extents": nn.functional.softplus(raw[:, j * 16 : j * 16 + p * 3].reshape(-1, p, 3)) + 1e-3,
+        } | ({"rot6": raw[:, j * 16 + p * 3 :]} if c.rot_head else {})
 
 
 def child_count(presence: np.ndarray, counts: Iterable[int]) -> int:
@@ -215,7 +239,7 @@ def warm_start(net: DICArtNet, source: DICArtNet) -> None:
     """Load ``source``'s weights into ``net`` where they fit: the same sizes but for the number
     of parts. Per-part blocks (position embeddings, the kinematic head's rows per joint and per
     part) are kept for the parts both have, and a slot ``source`` lacks starts as its last one;
-    the presence head, which ``source`` may lack, keeps its fresh weights.
+    the segmentation head, which ``source`` lacks, keeps its fresh weights.
 
     Raises:
         CheckpointError: the two differ in anything but the number of parts and ``slots``.
@@ -238,7 +262,7 @@ def warm_start(net: DICArtNet, source: DICArtNet) -> None:
         state[f"{last}.{suffix}"] = torch.cat(
             [_grow(w[: j0 * 16], j0, j1, 16), _grow(w[j0 * 16 : j0 * 16 + p0 * 3], p0, p1, 3), rest]
         )
-    for key in [k for k in state if k.startswith("presence.")]:
+    for key in [k for k in state if k.startswith("seg.")]:
         del state[key]
     own = net.state_dict()
     own.update(state)

@@ -7,6 +7,7 @@ import hashlib
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -14,16 +15,17 @@ import torch
 
 from dicart.checkpoint import NetConfig, TrainConfig
 from dicart.data import pad_parts, uniform_layout
-from dicart.errors import CheckpointError, DataError
+from dicart.errors import CheckpointError, ConfigError, DataError
 from dicart.estimator import DICArtEstimator
 from dicart.model import DICArtNet, child_count, kin_loss, load_network, warm_start
+from dicart.model.network import PRESENCE_POINTS
 from dicart.trainer import train
 from harness.contract import DRAWER, Goal, Observation
 from tests.dicart.synthetic import write_dataset
 
 pytestmark = pytest.mark.unit
 
-TINY = {"epochs": 1, "batch": 4, "val_samples": 8, "val_reverse_steps": 2}
+TINY: dict[str, Any] = {"epochs": 1, "batch": 4, "val_samples": 8, "val_reverse_steps": 2}
 
 
 def _arrays(n: int, p: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
@@ -72,7 +74,6 @@ def _prediction(b: int, j: int, gen: torch.Generator) -> dict[str, torch.Tensor]
         "rest_offset": torch.randn(b, j, 3, generator=gen),
         "slide": torch.randn(b, j, generator=gen),
         "extents": torch.rand(b, j + 1, 3, generator=gen),
-        "presence": torch.randn(b, j, generator=gen),
     }
 
 
@@ -81,19 +82,18 @@ def test_a_missing_child_never_reaches_the_kinematic_loss(kind: str) -> None:
     gen = torch.Generator().manual_seed(0)
     b, j = 6, 4
     pred = _prediction(b, j, gen)
-    batch = {k: v.clone() for k, v in _prediction(b, j, gen).items() if k != "presence"}
+    batch = {k: v.clone() for k, v in _prediction(b, j, gen).items()}
     present = torch.ones(b, j + 1)
     present[:, 3:] = 0.0
     present[0, 2] = 0.0
-    batch["present"] = present
     batch["rot"] = torch.eye(3).expand(b, j + 1, 3, 3).double()
-    base = kin_loss(pred, batch, kind)
+    base = kin_loss(pred, batch, kind, present=present)
     junk = {k: v.clone() for k, v in batch.items()}
     for key in ("axis", "pivot", "motion", "rest_dir", "rest_offset"):
         junk[key][present[:, 1:] == 0] = 100.0
     junk["slide"][present[:, 1:] == 0] = -50.0
     junk["extents"][present == 0] = 9.0
-    assert kin_loss(pred, junk, kind).item() == pytest.approx(base.item(), rel=1e-6)
+    assert kin_loss(pred, junk, kind, present=present).item() == pytest.approx(base.item(), rel=1e-6)
     # an independent computation of the same loss, joint by joint
     jm = present[:, 1:] > 0
 
@@ -111,12 +111,25 @@ def test_a_missing_child_never_reaches_the_kinematic_loss(kind: str) -> None:
         want += mean_over((pred["rest_dir"] - batch["rest_dir"]).norm(dim=-1), jm)
     else:
         want += mean_over((pred["slide"] - batch["slide"]).abs(), jm)
-    p = torch.sigmoid(pred["presence"])
-    want += float(-(jm * p.log() + (~jm) * (1 - p).log()).mean())
     assert base.item() == pytest.approx(want, rel=1e-5)
-    # a fixed-layout network (no presence head) scores every joint
-    fixed = {k: v for k, v in pred.items() if k != "presence"}
-    assert kin_loss(fixed, junk, kind).item() > 10 * base.item()
+    # a fixed-layout network (no mask) scores every joint
+    assert kin_loss(pred, junk, kind).item() > 10 * base.item()
+
+
+def test_a_child_is_present_when_enough_points_are_confidently_its_own(monkeypatch: pytest.MonkeyPatch) -> None:
+    net = DICArtNet(NetConfig(bins=16, n_parts=5, width=32, point_width=32, heads=2, layers=1, slots=True), 10)
+    logits = torch.zeros(1, 100, 5)
+    logits[0, :, 0] = 10.0  # every point the body's ...
+    logits[0, :PRESENCE_POINTS, 0], logits[0, :PRESENCE_POINTS, 1] = 0.0, 10.0  # ... but enough for drawer_0
+    logits[0, 50 : 50 + PRESENCE_POINTS - 1, 0], logits[0, 50 : 50 + PRESENCE_POINTS - 1, 2] = 0.0, 10.0  # one short
+    monkeypatch.setattr(net, "segment", lambda f: logits)
+    p = net.presence(torch.zeros(1, 100, 32))
+    assert p[0, 0] > 0.99 and p[0, 1] < 0.01 and p[0, 2:].max() < 0.01
+    assert child_count(p[0].numpy(), DRAWER.child_counts) == 1
+    with pytest.raises(ConfigError, match="only a slots network"):
+        DICArtNet(NetConfig(bins=16, n_parts=4, width=32, point_width=32, heads=2, layers=1), 10).segment(
+            torch.zeros(1, 4, 32)
+        )
 
 
 def test_the_child_count_is_the_most_likely_prefix() -> None:
@@ -138,7 +151,7 @@ def test_a_fixed_layout_checkpoint_starts_a_slots_network() -> None:
     small = DICArtNet(NetConfig(bins=16, n_parts=4, width=32, point_width=32, heads=2, layers=1), 10)
     torch.manual_seed(1)
     big = DICArtNet(NetConfig(bins=16, n_parts=5, width=32, point_width=32, heads=2, layers=1, slots=True), 10)
-    fresh_presence = big.presence.weight.clone()  # type: ignore[union-attr]
+    fresh_seg = big.seg.weight.clone()  # type: ignore[union-attr]
     warm_start(big, small)
     pts, normals = torch.randn(2, 64, 3), torch.nn.functional.normalize(torch.randn(2, 64, 3), dim=-1)
     with torch.no_grad():
@@ -153,7 +166,7 @@ def test_a_fixed_layout_checkpoint_starts_a_slots_network() -> None:
     torch.testing.assert_close(kb["rot6"], ks["rot6"])
     torch.testing.assert_close(big.pos_embed[:, 18:24], small.pos_embed[:, 18:24])
     torch.testing.assert_close(big.pos_embed[:, 24:], small.pos_embed[:, 18:24])
-    torch.testing.assert_close(big.presence.weight, fresh_presence)  # type: ignore[union-attr]
+    torch.testing.assert_close(big.seg.weight, fresh_seg)  # type: ignore[union-attr]
     wider = DICArtNet(NetConfig(bins=16, n_parts=5, width=64, point_width=32, heads=2, layers=1, slots=True), 10)
     with pytest.raises(CheckpointError, match="other sizes"):
         warm_start(wider, small)
@@ -166,7 +179,7 @@ def mixed_drawers(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_a_slots_model_trains_on_mixed_layouts_and_reports_the_layout_it_reads(
-    mixed_drawers: Path, synthetic_drawer: Path, tmp_path: Path
+    mixed_drawers: Path, synthetic_drawer: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     with pytest.raises(DataError, match=r"several layouts.*slots model"):
         train(TrainConfig("drawer", **TINY), mixed_drawers, mixed_drawers, tmp_path / "fixed", log=lambda _: None)
@@ -178,7 +191,7 @@ def test_a_slots_model_trains_on_mixed_layouts_and_reports_the_layout_it_reads(
     path = train(config, [mixed_drawers, synthetic_drawer], mixed_drawers, tmp_path / "slots", log=messages.append)
     assert messages[0] == f"starting from the weights of {fixed}"
     entry = json.loads(messages[-1])
-    assert 0.0 <= entry["layout_acc"] <= 1.0
+    assert 0.0 <= entry["layout_acc"] <= 1.0 and 0.0 <= entry["seg_acc"] <= 1.0
     assert {f"trans_m_{p}" for p in range(5)} <= set(entry)  # every slot has samples with it
     net, ckpt = load_network(path, "drawer")
     assert net.config.n_parts == 5 and net.config.slots and ckpt.train.init == str(fixed)
@@ -188,10 +201,7 @@ def test_a_slots_model_trains_on_mixed_layouts_and_reports_the_layout_it_reads(
     # the estimator reports the children the presence head reads, in the category's order
     est = DICArtEstimator(checkpoint=str(path), steps=3)
     loaded = est._model(DRAWER)
-    assert loaded.net.presence is not None
-    with torch.no_grad():
-        loaded.net.presence.weight.zero_()
-        loaded.net.presence.bias.copy_(torch.tensor([6.0, 6.0, -6.0, -6.0]))
+    monkeypatch.setattr(loaded.net, "presence", lambda f: torch.tensor([[0.99, 0.97, 0.02, 0.01]]).expand(len(f), -1))
     rng = np.random.default_rng(0)
     points = (rng.normal(size=(128, 3)) * 0.1 + [0, 0, 1]).astype(np.float32)
     obs = Observation(
@@ -207,4 +217,5 @@ def test_a_slots_model_trains_on_mixed_layouts_and_reports_the_layout_it_reads(
     out = est.estimate(obs)
     assert [p.name for p in out.parts] == ["body", "drawer_0", "drawer_1"]
     assert [j.child for j in out.joints] == ["drawer_0", "drawer_1"]
-    assert out.diagnostics["presence"] == pytest.approx([0.9975, 0.9975, 0.0025, 0.0025], abs=1e-4)
+    assert out.diagnostics["presence"] == pytest.approx([0.99, 0.97, 0.02, 0.01])
+    assert out.parts[2].extents.shape == (3,) and len(out.parts) == 3
