@@ -22,7 +22,9 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     from harness.eval.config import PRESETS, EvalConfig, RunError, parse_shard, run_seeds
     from harness.eval.records import EpisodeRecord
     from harness.eval.runner import run_eval
+    from harness.eval.tracking import RunTracker, parse_report_to
 
+    report_to = parse_report_to(args.report_to)  # an unknown tracker fails here, before anything runs
     if args.preset not in PRESETS:
         raise RunError(f"unknown preset {args.preset!r}; choose one of {sorted(PRESETS)}")
     preset = PRESETS[args.preset]
@@ -48,23 +50,34 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     bar = tqdm(total=len(run_seeds(config)), desc=desc, unit="ep", disable=args.quiet)
     wins = 0
 
+    def note(line: str) -> None:
+        print(f"apeloop eval: note: {line}", file=sys.stderr)
+
+    def warn(line: str) -> None:
+        print(f"apeloop eval: warning: {line}", file=sys.stderr)
+
+    tracker = RunTracker(report_to, Path(args.out), config, args.report_project, warn, note)
+
     def on_episode(record: EpisodeRecord, done: int, total: int) -> None:
         nonlocal wins
         wins += record.success
         bar.n = done
         bar.set_postfix(success=f"{wins}/{done}", last=record.failure or "ok")
         bar.refresh()
+        tracker.episode(record)  # mirrors the record just appended; never raises
 
-    summary = run_eval(
-        config,
-        Path(args.out),
-        on_episode,
-        workers=args.workers,
-        rerun=args.rerun,
-        on_note=lambda line: print(f"apeloop eval: note: {line}", file=sys.stderr),
-        retry=[c.strip() for c in args.retry.split(",") if c.strip()] if args.retry else (),
-    )
-    bar.close()
+    with tracker:  # a run that raises closes the trackers as stopped
+        summary = run_eval(
+            config,
+            Path(args.out),
+            on_episode,
+            workers=args.workers,
+            rerun=args.rerun,
+            on_note=note,
+            retry=[c.strip() for c in args.retry.split(",") if c.strip()] if args.retry else (),
+        )
+        bar.close()
+        tracker.finish()
     lo, hi = summary.success_ci95
     print(
         f"{desc}: success {summary.successes}/{summary.episodes}"
@@ -234,6 +247,15 @@ def _add_core_commands(sub: argparse._SubParsersAction) -> None:
         help="comma-separated failure classes to run again, e.g. worker_timeout,worker_crashed (earlier attempts kept)",
     )
     p.add_argument("--rerun", action="store_true", help="write one rerun recording per episode to OUT/rerun/")
+    p.add_argument(
+        "--report-to",
+        action="append",
+        default=None,
+        metavar="TRACKER",
+        help="also mirror the run to wandb and/or tensorboard (comma-separated or repeated; needs apeloop[tracking]);"
+        " a tracker that fails is one warning, never a failed run",
+    )
+    p.add_argument("--report-project", default=None, help="the wandb project (default: $WANDB_PROJECT, else apeloop)")
     p.add_argument(
         "--shard",
         default=None,

@@ -130,6 +130,12 @@ def episode_seeds(seed: int, n: int) -> list[int]:
     return [(seed * 1_000_003 + i) % 2**31 for i in range(n)]
 
 
+def episode_index(seed: int, episode_seed: int) -> int:
+    """The position ``i`` of ``episode_seed`` in the seeds of run seed ``seed`` (the inverse of
+    :func:`episode_seeds`): the same in every shard and every resume of the run."""
+    return (episode_seed - seed * 1_000_003) % 2**31
+
+
 @dataclasses.dataclass(frozen=True)
 class Shard:
     """Shard ``index`` of ``count`` (``apeloop eval --shard INDEX/COUNT``).
