@@ -3,7 +3,8 @@
 ``apeloop accuracy RUN_DIR...`` prints, for every run of a category the paper covers, the mean
 and median errors per part and joint next to the paper's means, and whether each one is at least
 as good. The numbers below are the paper's (ArtImage, mean over the test set); parts and joints
-are matched in the project's order (drawer: body, then drawers 0-2; laptop: base, lid).
+are matched by name in the category's order (drawer: body, then drawers 0-2; laptop: base, lid);
+a part or joint the paper has no number for (a fourth drawer) is listed with ``-``.
 """
 
 from __future__ import annotations
@@ -45,15 +46,17 @@ def _category_of_task(task: str) -> str | None:
     return next((n for n in CATEGORIES.names() if CATEGORIES.get(n).task_id == task), None)
 
 
-def _row(name: str, kind: str, stats: MetricSummary, paper: float) -> dict[str, Any]:
+def _row(name: str, kind: str, stats: MetricSummary, paper: list[float], index: int) -> dict[str, Any]:
+    """One row; ``paper[index]`` is the paper's mean (``-`` past the end of the paper's list)."""
+    value = paper[index] if 0 <= index < len(paper) else None
     return {
         "item": name,
         "error": kind,
         "mean": stats.mean,
         "median": stats.median,
         "failed": stats.failed,
-        "paper_mean": paper,
-        "meets": stats.mean is not None and stats.failed == 0 and stats.mean <= paper,
+        "paper_mean": "-" if value is None else value,
+        "meets": value is not None and stats.mean is not None and stats.failed == 0 and stats.mean <= value,
     }
 
 
@@ -63,16 +66,26 @@ def compare_to_paper(summary: RunSummary) -> list[dict[str, Any]]:
     category = _category_of_task(summary.task)
     if category not in PAPER_ARTIMAGE:
         return []
-    paper = PAPER_ARTIMAGE[category]
+    paper, names = PAPER_ARTIMAGE[category], list(CATEGORIES.get(category).parts)
+    order = {name: i for i, name in enumerate(names)}
     rows = []
-    for i, (part, v) in enumerate(summary.per_part.items()):
-        rows.append(_row(part, "rotation (deg)", v["rotation_error_deg"], paper["rotation_deg"][i]))
-        rows.append(_row(part, "translation (m)", v["translation_error_m"], paper["translation_m"][i]))
-    for i, (joint, v) in enumerate(summary.per_joint.items()):
-        rows.append(_row(joint, "axis angle (deg)", v["axis_angle_error_deg"], paper["axis_deg"][i]))
+    for part, v in sorted(summary.per_part.items(), key=lambda kv: order.get(kv[0], len(names))):
+        i = order.get(part, -1)
+        rows.append(_row(part, "rotation (deg)", v["rotation_error_deg"], paper["rotation_deg"], i))
+        rows.append(_row(part, "translation (m)", v["translation_error_m"], paper["translation_m"], i))
+    for joint, v in sorted(summary.per_joint.items(), key=lambda kv: _joint_index(kv[0], order)):
+        j = _joint_index(joint, order)
+        rows.append(_row(joint, "axis angle (deg)", v["axis_angle_error_deg"], paper["axis_deg"], j))
         if "axis_distance_m" in paper:
-            rows.append(_row(joint, "axis distance (m)", v["axis_distance_error_m"], paper["axis_distance_m"][i]))
+            rows.append(_row(joint, "axis distance (m)", v["axis_distance_error_m"], paper["axis_distance_m"], j))
     return rows
+
+
+def _joint_index(joint: str, order: dict[str, int]) -> int:
+    """A joint's index among the category's joints: its child's part index less one (joints are
+    keyed by their child part's name or ``parent->child``); -1 when unknown."""
+    child = joint.split("->")[-1]
+    return order[child] - 1 if child in order else -1
 
 
 def target_rows(run: Run) -> list[dict[str, Any]]:

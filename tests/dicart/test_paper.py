@@ -45,3 +45,35 @@ def test_target_rows_are_the_means_and_medians_of_the_target_errors() -> None:
     failed = {r["error"]: r for r in target_rows(_FakeRun({k: [1.0, float("inf")] for k in run.errors}))}  # type: ignore[arg-type]
     assert failed["rotation (deg)"]["mean"] is None and failed["rotation (deg)"]["failed"] == 1
     assert all(r["item"] == "target part" and r["paper_mean"] == "-" for r in failed.values())
+
+
+def test_parts_are_matched_by_name_and_a_fourth_drawer_has_no_paper_number() -> None:
+    """A run over cabinets of varied layout: its parts arrive in any order, and the paper reports
+    a body and three drawers only."""
+    d = _summary("OpenDrawer-v2")
+    parts = ("drawer_3", "drawer_1", "body", "drawer_0", "drawer_2")
+    d["per_part"] = {
+        p: {"rotation_error_deg": {"mean": 1.0, "median": 1.0, "n": 4, "failed": 0}}
+        | {"translation_error_m": {"mean": 0.08, "median": 0.08, "n": 4, "failed": 0}}
+        for p in parts
+    }
+    d["per_joint"] = {
+        p: {"axis_angle_error_deg": {"mean": 1.6, "median": 1.6, "n": 4, "failed": 0}} for p in parts if p != "body"
+    }
+    rows = compare_to_paper(RunSummary.from_dict(d))
+    trans = {r["item"]: r for r in rows if r["error"] == "translation (m)"}
+    assert list(trans) == ["body", "drawer_0", "drawer_1", "drawer_2", "drawer_3"]
+    paper = PAPER_ARTIMAGE["drawer"]
+    assert [trans[p]["paper_mean"] for p in trans] == [*paper["translation_m"], "-"]
+    assert [trans[p]["meets"] for p in trans] == [
+        False,
+        True,
+        True,
+        True,
+        False,
+    ]  # 0.08 against 0.041/0.085/0.091/0.071
+    axis = {r["item"]: r for r in rows if r["error"] == "axis angle (deg)"}
+    assert [axis[j]["paper_mean"] for j in ("drawer_0", "drawer_1", "drawer_2", "drawer_3")] == [
+        *paper["axis_deg"],
+        "-",
+    ]
