@@ -65,13 +65,8 @@ def test_parts_are_matched_by_name_and_a_fourth_drawer_has_no_paper_number() -> 
     assert list(trans) == ["body", "drawer_0", "drawer_1", "drawer_2", "drawer_3"]
     paper = PAPER_ARTIMAGE["drawer"]
     assert [trans[p]["paper_mean"] for p in trans] == [*paper["translation_m"], "-"]
-    assert [trans[p]["meets"] for p in trans] == [
-        False,
-        True,
-        True,
-        True,
-        False,
-    ]  # 0.08 against 0.041/0.085/0.091/0.071
+    meets = [trans[p]["meets"] for p in trans]
+    assert meets == [False, True, True, False, False]  # 0.08 m against 0.041, 0.085, 0.091, 0.071 and none
     axis = {r["item"]: r for r in rows if r["error"] == "axis angle (deg)"}
     assert [axis[j]["paper_mean"] for j in ("drawer_0", "drawer_1", "drawer_2", "drawer_3")] == [
         *paper["axis_deg"],
