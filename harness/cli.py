@@ -75,6 +75,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
             rerun=args.rerun,
             on_note=note,
             retry=[c.strip() for c in args.retry.split(",") if c.strip()] if args.retry else (),
+            backend=args.backend,
+            address=args.address,
         )
         bar.close()
         tracker.finish()
@@ -229,6 +231,16 @@ def _add_core_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--workers", type=int, default=1, help="worker processes, each watched per episode (0: in-process)")
+    p.add_argument(
+        "--backend",
+        default="mp",
+        help="where the workers run: mp (processes on this machine, default) or ray (Ray actors; needs apeloop[ray])",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        help="with --backend ray: the Ray cluster to join, HEAD:6379 (default: a local one of --workers CPUs)",
+    )
     p.add_argument(
         "--episode-timeout",
         type=float,

@@ -50,7 +50,7 @@ fi
 VPY=.venv/bin/python
 stamp=.venv/.apeloop-installed
 want=$(sha256sum pyproject.toml | cut -d' ' -f1)
-if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && "$VPY" -c "import harness, tasks, mani_skill, torch, mink, wandb, tensorboard" 2>/dev/null; then
+if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && "$VPY" -c "import harness, tasks, mani_skill, torch, mink, wandb, tensorboard, ray" 2>/dev/null; then
   log "Python environment up to date"
 else
   "$VPY" -m pip install -q --upgrade pip
@@ -58,8 +58,9 @@ else
     # Pinned first, so that nothing pulls an unpinned (multi-GB CUDA) build in its place.
     "$VPY" -m pip install -q torch==2.13.0
   fi
-  # dev: the test tools; tracking: wandb and TensorBoard, so the suite tests eval --report-to
-  "$VPY" -m pip install -q -e ".[dev,tracking]"
+  # dev: the test tools; tracking: wandb and TensorBoard, so the suite tests eval --report-to;
+  # ray: so the suite tests eval --backend ray
+  "$VPY" -m pip install -q -e ".[dev,tracking,ray]"
   echo "$want" > "$stamp"
 fi
 log "ready: .venv/bin/apeloop"

@@ -60,6 +60,11 @@ from harness.eval.summary import summarize_run
 ATTEMPTS = "attempts.jsonl"
 """Earlier attempts of episodes run again with ``--retry`` (seed, failure, error, timing)."""
 
+BACKENDS = ("mp", "ray")
+"""Where workers run episodes: processes on this machine (``mp``) or Ray actors
+(:mod:`harness.eval.ray_workers`). The backend is no part of a run's configuration: the
+records are the same, so a run resumes under either."""
+
 
 def write_json_atomic(path: Path, data: Any) -> None:
     """Write ``data`` as JSON to ``path`` through a fsynced temporary file and a rename."""
@@ -166,8 +171,18 @@ def provenance(config: EvalConfig, estimator: Estimator) -> dict[str, Any]:
 
 
 def _records(
-    config: EvalConfig, seeds: list[int], workers: int, estimator: Estimator, rerun_dir: Path | None
+    config: EvalConfig,
+    seeds: list[int],
+    workers: int,
+    estimator: Estimator,
+    rerun_dir: Path | None,
+    backend: str = "mp",
 ) -> Iterable[EpisodeRecord]:
+    if backend == "ray":
+        from harness.eval.ray_workers import run_ray
+
+        yield from run_ray(config, seeds, workers, config.episode_timeout, rerun_dir=rerun_dir)
+        return
     if workers <= 0:  # in this process (the estimator in its own, as always), no watchdog
         from harness.eval.episode import run_episode
 
@@ -182,6 +197,18 @@ def _records(
     from harness.eval.workers import run_parallel
 
     yield from run_parallel(config, seeds, workers, config.episode_timeout, rerun_dir=rerun_dir)
+
+
+def _session(
+    backend: str, address: str | None, workers: int, note: Callable[[str], None]
+) -> contextlib.AbstractContextManager[int]:
+    """What the backend holds for the run (Ray: the connection to its cluster; mp: nothing);
+    gives the workers to run."""
+    if backend != "ray":
+        return contextlib.nullcontext(workers)
+    from harness.eval.ray_workers import ray_session
+
+    return ray_session(address, workers, note)
 
 
 def _append_line(fh: Any, data: dict[str, Any]) -> None:
@@ -225,6 +252,20 @@ def _previous_attempts(out: Path) -> dict[int, list[dict[str, Any]]]:
     return attempts
 
 
+def _check_backend(backend: str, address: str | None, workers: int) -> None:
+    """Refuse a backend that cannot run, before anything is written (Ray missing included)."""
+    if backend not in BACKENDS:
+        raise RunError(f"unknown backend {backend!r}; choose one of {list(BACKENDS)}")
+    if address is not None and backend != "ray":
+        raise RunError(f"--address {address} names a Ray cluster; it needs --backend ray")
+    if backend == "ray":
+        if workers < 1:
+            raise RunError(f"--backend ray runs episodes in Ray actors: --workers must be >= 1, got {workers}")
+        from harness.eval.ray_workers import import_ray
+
+        import_ray()
+
+
 def run_eval(
     config: EvalConfig,
     out: Path,
@@ -233,6 +274,8 @@ def run_eval(
     rerun: bool = False,
     on_note: Callable[[str], None] | None = None,
     retry: Iterable[str] = (),
+    backend: str = "mp",
+    address: str | None = None,
 ) -> RunSummary:
     """Run (or resume) an evaluation into ``out``; returns the summary.
 
@@ -251,11 +294,15 @@ def run_eval(
             resume dropped, a capped worker count).
         retry: Failure classes whose recorded episodes run again (``worker_timeout``...); the
             earlier attempts are kept in ``OUT/attempts.jsonl`` and in the new record.
+        backend: Where the workers run (:data:`BACKENDS`): ``mp``, processes on this machine;
+            ``ray``, Ray actors (``workers`` >= 1 of them), on a local cluster or at ``address``.
+        address: The Ray cluster to join (``HEAD:6379``; None: a local one of ``workers`` CPUs).
     """
     note = on_note or (lambda line: None)
     if workers < 0:
         raise RunError(f"workers must be >= 0 (0: in this process), got {workers}")
-    if workers > (cpus := os.cpu_count() or 1):
+    _check_backend(backend, address, workers)
+    if address is None and workers > (cpus := os.cpu_count() or 1):
         note(f"--workers {workers} is more than this machine's {cpus} CPUs; running {cpus}")
         workers = cpus
     retry = tuple(retry)
@@ -275,8 +322,8 @@ def run_eval(
             out.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise RunError(f"cannot write to output directory {out}: {exc}") from exc
-        with _locked(out):
-            summary = _run_locked(config, out, estimator, workers, rerun, note, on_episode, retry)
+        with _locked(out), _session(backend, address, workers, note) as workers:
+            summary = _run_locked(config, out, estimator, workers, rerun, note, on_episode, retry, backend)
     finally:
         estimator.close()
     return summary
@@ -291,6 +338,7 @@ def _run_locked(
     note: Callable[[str], None],
     on_episode: Callable[[EpisodeRecord, int, int], None] | None,
     retry: tuple[str, ...],
+    backend: str,
 ) -> RunSummary:
     episodes_path = out / "episodes.jsonl"
     log = scan_records(episodes_path)
@@ -316,7 +364,7 @@ def _run_locked(
 
     with episodes_path.open("ab", buffering=0) as fh:
         fh.truncate(log.valid_bytes)  # cut a torn tail; the valid records stay untouched
-        for record in _records(config, todo, workers, estimator, out / "rerun" if rerun else None):
+        for record in _records(config, todo, workers, estimator, out / "rerun" if rerun else None, backend):
             if record.seed in previous:
                 record = dataclasses.replace(record, previous_attempts=previous[record.seed])
             try:

@@ -1,14 +1,17 @@
 """Episodes in worker processes, each watched by a per-episode watchdog.
 
-Every worker owns one task environment, estimator and policy and runs the seeds it is sent.
-A worker that dies during an episode (a crash in the simulator or the estimator) or exceeds
-``episode_timeout`` seconds is killed and replaced, and that episode is recorded with failure
-``worker_crashed`` or ``worker_timeout`` and its cause; the run goes on. Records are
-deterministic per seed, so any number of workers gives the same records as a serial run.
+Every worker owns one task environment, estimator and policy (an :class:`EpisodeKit`, built
+once by :func:`open_kit`) and runs the seeds it is sent. A worker that dies during an episode (a
+crash in the simulator or the estimator) or exceeds ``episode_timeout`` seconds is killed and
+replaced, and that episode is recorded with failure ``worker_crashed`` or ``worker_timeout`` and
+its cause; the run goes on. Records are deterministic per seed, so any number of workers gives
+the same records as a serial run. The Ray backend (:mod:`harness.eval.ray_workers`) builds its
+actors with the same kit and records its faults with the same records.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import multiprocessing as mp
 import time
 import traceback
@@ -17,6 +20,8 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
+from harness.contract.estimator import Estimator
+from harness.contract.policy import Policy
 from harness.eval.config import EvalConfig, RunError
 from harness.eval.records import EpisodeRecord
 
@@ -24,23 +29,56 @@ WARM_UP_SEED = 0
 """The reset a worker renders once before it is ready (every episode resets with its own seed)."""
 
 
-def _worker_main(config: EvalConfig, conn: Connection, rerun_dir: Path | None) -> None:
+@dataclasses.dataclass
+class EpisodeKit:
+    """What a worker builds once and runs every episode with.
+
+    Attributes:
+        config: The run's configuration.
+        env: The task environment.
+        estimator: The estimator (in its own process unless privileged).
+        policy: The policy.
+    """
+
+    config: EvalConfig
+    env: Any
+    estimator: Estimator
+    policy: Policy
+
+    def run(self, seed: int, rerun_dir: Path | None) -> EpisodeRecord:
+        """Run one seeded episode (with ``rerun_dir``, also write its recording there)."""
+        from harness.eval.episode import run_episode
+
+        return run_episode(self.env, self.estimator, self.policy, seed, self.config, rerun_dir)
+
+    def close(self) -> None:
+        """Close the estimator (its process exits) and the environment."""
+        self.estimator.close()
+        self.env.close()
+
+
+def open_kit(config: EvalConfig) -> EpisodeKit:
     """Build the task, the estimator (in its own process, one torch thread: the workers are the
-    parallelism) and the policy, warm them up, say ready, then run the seeds sent."""
-    from harness.eval.episode import run_episode
+    parallelism) and the policy, and warm them up; raises whatever building them raises."""
     from harness.eval.factory import make_policy, make_task_env, open_estimator
 
+    env = make_task_env(config)
+    estimator = open_estimator(
+        config.estimator, timeout=config.estimator_timeout, python=config.estimator_python, threads=1
+    )
+    policy = make_policy(config.policy)
+    # Start-up work outside the episodes' watchdog: the first render compiles the camera's
+    # shaders, the estimator loads its weights.
+    env.reset(seed=WARM_UP_SEED)
+    env.unwrapped.capture()
+    estimator.prepare(env.unwrapped.category.name)
+    return EpisodeKit(config, env, estimator, policy)
+
+
+def _worker_main(config: EvalConfig, conn: Connection, rerun_dir: Path | None) -> None:
+    """Build and warm up the worker's :class:`EpisodeKit`, say ready, then run the seeds sent."""
     try:
-        env = make_task_env(config)
-        estimator = open_estimator(
-            config.estimator, timeout=config.estimator_timeout, python=config.estimator_python, threads=1
-        )
-        policy = make_policy(config.policy)
-        # Start-up work outside the episodes' watchdog: the first render compiles the camera's
-        # shaders, the estimator loads its weights.
-        env.reset(seed=WARM_UP_SEED)
-        env.unwrapped.capture()
-        estimator.prepare(env.unwrapped.category.name)
+        kit = open_kit(config)
     except Exception:
         conn.send(("fatal", traceback.format_exc()))
         return
@@ -50,10 +88,9 @@ def _worker_main(config: EvalConfig, conn: Connection, rerun_dir: Path | None) -
             seed = conn.recv()
             if seed is None:
                 break
-            conn.send(("record", run_episode(env, estimator, policy, seed, config, rerun_dir)))
+            conn.send(("record", kit.run(seed, rerun_dir)))
     finally:
-        estimator.close()
-        env.close()
+        kit.close()
 
 
 WorkerMain = Callable[[EvalConfig, Connection, "Path | None"], None]
@@ -78,9 +115,27 @@ class _Worker:
         self.conn.close()
 
 
-def _failed(seed: int, failure: str, error: str) -> EpisodeRecord:
+def failed_record(seed: int, failure: str, error: str) -> EpisodeRecord:
+    """The record of an episode its worker did not finish (``worker_crashed``, ``worker_timeout``)."""
     timing = {"estimate_s": 0.0, "policy_s": 0.0, "sim_s": 0.0, "episode_s": 0.0}
     return EpisodeRecord(seed=seed, success=False, failure=failure, error=error, timing=timing)
+
+
+def timeout_cause(episode_timeout: float) -> tuple[str, str]:
+    """Failure class and message of an episode its watchdog cut."""
+    return "worker_timeout", f"episode exceeded the {episode_timeout:.0f} s watchdog"
+
+
+def startup_failure(text: str) -> RunError:
+    """The error of a worker that could not build its kit (``text``: its traceback)."""
+    return RunError(f"evaluation worker failed to start: {text.strip().splitlines()[-1]}")
+
+
+def check_respawns(respawns: int, workers: int, seeds: int, cause: str) -> None:
+    """Give up when workers die more often than the run could need (every seed's worker once,
+    and twice the pool besides)."""
+    if respawns > 2 * workers + seeds:
+        raise RunError(f"evaluation workers keep dying ({cause}); giving up")
 
 
 def run_parallel(
@@ -132,7 +187,7 @@ def run_parallel(
                         w.seed = None
                         yield payload
                     elif kind == "fatal":
-                        raise RunError(f"evaluation worker failed to start: {payload.strip().splitlines()[-1]}")
+                        raise startup_failure(payload)
                     if kind != "dead":
                         continue
                 now = time.monotonic()
@@ -141,19 +196,18 @@ def run_parallel(
                     w.proc.join(timeout=5)
                     cause = ("worker_crashed", f"worker process exited with code {w.proc.exitcode}")
                 elif w.seed is not None and now - w.started > episode_timeout:
-                    cause = ("worker_timeout", f"episode exceeded the {episode_timeout:.0f} s watchdog")
+                    cause = timeout_cause(episode_timeout)
                 elif not w.ready and now - born[id(w)] > startup_timeout:
                     raise RunError(f"evaluation worker did not start within {startup_timeout:.0f} s")
                 if cause is not None:
                     respawns += 1
-                    if respawns > 2 * workers + len(seeds):
-                        raise RunError(f"evaluation workers keep dying ({cause[1]}); giving up")
+                    check_respawns(respawns, workers, len(seeds), cause[1])
                     seed = w.seed
                     w.kill()
                     pool[i] = make()
                     born[id(pool[i])] = time.monotonic()
                     if seed is not None:
-                        yield _failed(seed, *cause)
+                        yield failed_record(seed, *cause)
                     progressed = True
             if not progressed:
                 time.sleep(0.01)
