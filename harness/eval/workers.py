@@ -11,8 +11,10 @@ actors with the same kit and records its faults with the same records.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import multiprocessing as mp
+import os
 import time
 import traceback
 from collections.abc import Callable, Iterator
@@ -27,6 +29,31 @@ from harness.eval.records import EpisodeRecord
 
 WARM_UP_SEED = 0
 """The reset a worker renders once before it is ready (every episode resets with its own seed)."""
+
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+"""The thread pools (BLAS, OpenMP) a worker process runs with one thread, unless the user set
+them: the policy's IK and the simulator multiply small matrices, where more threads only
+contend. Measured on 100 oracle drawer episodes (2 cores, start-up included): one worker 82 s
+with the default pools, 75 s with one thread; two workers 60 s against 47 s (the median
+episode's policy time 0.136 s against 0.068 s serial, with the default pools). Ray sets
+``OMP_NUM_THREADS`` to an actor's CPUs itself."""
+
+
+@contextlib.contextmanager
+def one_thread_pools() -> Iterator[None]:
+    """Set :data:`THREAD_VARS` to 1 where unset (a process started inside inherits them), and
+    restore them after."""
+    saved = {k: os.environ.get(k) for k in THREAD_VARS}
+    for k in THREAD_VARS:
+        os.environ.setdefault(k, "1")
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 @dataclasses.dataclass
@@ -102,7 +129,8 @@ class _Worker:
     def __init__(self, config: EvalConfig, ctx: Any, rerun_dir: Path | None, main: WorkerMain) -> None:
         self.conn, child = ctx.Pipe()
         self.proc = ctx.Process(target=main, args=(config, child, rerun_dir), daemon=True)
-        self.proc.start()
+        with one_thread_pools():  # a spawned process reads its environment when it starts
+            self.proc.start()
         child.close()
         self.seed: int | None = None
         self.started = 0.0

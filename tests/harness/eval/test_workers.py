@@ -13,7 +13,7 @@ import pytest
 
 from harness.eval.config import EvalConfig, RunError
 from harness.eval.records import EpisodeRecord
-from harness.eval.workers import run_parallel
+from harness.eval.workers import THREAD_VARS, run_parallel
 
 pytestmark = pytest.mark.unit
 
@@ -57,3 +57,21 @@ def test_one_worker_runs_every_seed_in_order() -> None:
 def test_a_worker_that_cannot_start_is_one_line_naming_the_cause() -> None:
     with pytest.raises(RunError, match=r"failed to start: FileNotFoundError: no such checkpoint$"):
         list(run_parallel(CONFIG, [1], workers=1, worker_main=_cannot_start))
+
+
+def _reports_its_thread_pools(config: EvalConfig, conn: Connection, rerun_dir: Path | None) -> None:
+    """Answers every seed with a record whose error holds the process's thread variables."""
+    conn.send(("ready", None))
+    while (seed := conn.recv()) is not None:
+        pools = ",".join(f"{k}={os.environ.get(k)}" for k in THREAD_VARS)
+        timing = {"estimate_s": 0.0, "policy_s": 0.0, "sim_s": 0.0, "episode_s": 0.0}
+        conn.send(("record", EpisodeRecord(seed=seed, success=True, failure=None, error=pools, timing=timing)))
+
+
+def test_workers_run_one_thread_pools_unless_the_user_set_them(monkeypatch: pytest.MonkeyPatch) -> None:
+    for k in THREAD_VARS:
+        monkeypatch.delenv(k, raising=False)
+    monkeypatch.setenv("MKL_NUM_THREADS", "3")  # the user's own setting is kept
+    (record,) = run_parallel(CONFIG, [1], workers=1, episode_timeout=30.0, worker_main=_reports_its_thread_pools)
+    assert record.error == "OMP_NUM_THREADS=1,OPENBLAS_NUM_THREADS=1,MKL_NUM_THREADS=3"
+    assert "OMP_NUM_THREADS" not in os.environ and os.environ["MKL_NUM_THREADS"] == "3"  # the driver's own unchanged
