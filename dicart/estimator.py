@@ -32,6 +32,7 @@ from dicart.model import (
     point_normals,
     signed_angle,
 )
+from dicart.model.kinematics import HEAD_KEYS
 from harness.contract import CATEGORIES, ArticulationEstimate, CategorySpec, Estimator, Joint, Observation, Part
 from harness.contract.geometry import chordal_mean, make_pose
 
@@ -101,11 +102,7 @@ def _keep_children(key: str, head: np.ndarray, k: int) -> np.ndarray:
     """A kinematic head's output (H, ...) for the root and the first ``k`` children only."""
     if key == "extents":  # per part
         return head[:, : k + 1]
-    return head[:, :k] if key in JOINT_HEADS else head
-
-
-JOINT_HEADS = ("axis", "pivot", "motion", "rest_dir", "rest_offset", "slide")
-"""The kinematic heads with one output per joint."""
+    return head[:, :k] if key in HEAD_KEYS else head
 
 
 @dataclasses.dataclass(frozen=True)

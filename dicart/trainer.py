@@ -32,14 +32,11 @@ from dicart.data import load_dataset, pad_parts, uniform_layout
 from dicart.errors import CheckpointError, ConfigError, DataError
 from dicart.frames import to_model_frame
 from dicart.model.diffusion import DiscreteDiffusion
-from dicart.model.kinematics import head_targets, kin_loss
+from dicart.model.kinematics import HEAD_KEYS, head_targets, kin_loss
 from dicart.model.network import DICArtNet, load_network, point_normals, warm_start
 from dicart.model.tokenizer import PoseTokenizer
 from dicart.validation import plot_curves, validate
 from harness.contract import CATEGORIES, CategorySpec, JointType
-
-HEAD_KEYS = ("axis", "pivot", "motion", "rest_dir", "rest_offset", "slide")
-"""Targets of the kinematic heads (see :func:`dicart.model.kinematics.head_targets`)."""
 
 
 def category_spec(name: str) -> CategorySpec:
@@ -66,7 +63,7 @@ def prepare(
         ``points`` (N, M, 3) float32, centred on each cloud's centroid; ``rot`` (N, P, 3, 3)
         and ``trans`` (N, P, 3) float64 part poses (translations relative to the centroid);
         ``tokens`` (N, P * 6); ``extents`` (N, P, 3); ``axis_cam`` (N, J, 3) camera-frame joint
-        axes; the :data:`HEAD_KEYS` targets (N, J, 3), ``slide`` (N, J); with ``normals``,
+        axes; the :data:`~dicart.model.kinematics.HEAD_KEYS` targets (N, J, 3), ``slide`` (N, J); with ``normals``,
         ``normals`` (N, M, 3); with ``present`` in ``data``, ``present`` (N, P) float32 (a
         missing child's head targets are zeros); with ``labels``, ``labels`` (N, M) int64, the
         points' part indices.

@@ -19,6 +19,9 @@ import torch.nn.functional as F
 
 from harness.contract.geometry import axis_angle_matrix, make_pose
 
+HEAD_KEYS = ("axis", "pivot", "motion", "rest_dir", "rest_offset", "slide")
+"""The kinematic heads with one output per joint (:func:`head_targets`' keys)."""
+
 
 def signed_angle(b_rest: np.ndarray, b: np.ndarray, u: np.ndarray) -> float:
     """Angle (rad) that rotates ``b_rest`` onto ``b`` about ``u`` (all (3,), camera frame)."""
