@@ -131,11 +131,10 @@ def _render_shard(config: GenConfig, shard: int) -> dict[str, np.ndarray]:
         out["noisy"].append(noisy)
     for env in envs.values():
         env.close()
-    per_sample = [{k: out[k][i] for k in PART_KEYS} for i in range(len(out["seeds"]))]
-    padded = [pad_parts({k: v[None] for k, v in d.items()}, n_parts) for d in per_sample]
+    # objects of one split may differ in their part counts: each sample is padded on its own
+    padded = [pad_parts({k: out[k][i][None] for k in PART_KEYS}, n_parts) for i in range(len(out["seeds"]))]
     arrays = {k: np.asarray(v) for k, v in out.items() if k not in PART_KEYS}
-    arrays.update({k: np.concatenate([d[k] for d in padded]) for k in (*PART_KEYS, "present")})
-    return arrays
+    return arrays | {k: np.concatenate([d[k] for d in padded]) for k in (*PART_KEYS, "present")}
 
 
 PART_KEYS = ("poses", "extents", "axes", "pivots", "states")
@@ -159,7 +158,7 @@ def pad_parts(data: dict[str, np.ndarray], n_parts: int) -> dict[str, np.ndarray
     if extra:
         root = data["poses"][:, :1]
         out["poses"] = np.concatenate([data["poses"], np.repeat(root, extra, axis=1)], axis=1)
-        for key in ("extents", "axes", "pivots", "states"):
+        for key in PART_KEYS[1:]:  # every part or joint array but the poses
             v = data[key]
             out[key] = np.concatenate([v, np.zeros((n, extra, *v.shape[2:]), dtype=v.dtype)], axis=1)
         present = np.concatenate([present, np.zeros((n, extra), dtype=bool)], axis=1)

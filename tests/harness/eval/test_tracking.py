@@ -117,6 +117,11 @@ def _text(acc: Any, tag: str) -> str:
     return str(acc.Tensors(f"{tag}/text_summary")[-1].tensor_proto.string_val[0].decode())
 
 
+def _json_text(acc: Any, tag: str) -> Any:
+    """The JSON a text summary holds in a fenced block."""
+    return json.loads(_text(acc, tag).removeprefix("```json\n").removesuffix("\n```"))
+
+
 def test_tensorboard_mirrors_the_records_and_the_summary(
     asked: list[list[int]], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -148,11 +153,10 @@ def test_tensorboard_mirrors_the_records_and_the_summary(
     assert acc.Scalars("run/success_ci95/low")[-1].value == pytest.approx(lo)
     assert acc.Scalars("run/success_ci95/high")[-1].value == pytest.approx(hi)
     assert acc.Scalars("run/success_rate")[-1].step == 4
-    body = _text(acc, "run/summary").removeprefix("```json\n").removesuffix("\n```")
-    assert json.loads(body) == {k: v for k, v in summary.items() if k != "provenance"}
-    provenance = json.loads(_text(acc, "run/provenance").removeprefix("```json\n").removesuffix("\n```"))
+    assert _json_text(acc, "run/summary") == {k: v for k, v in summary.items() if k != "provenance"}
+    provenance = _json_text(acc, "run/provenance")
     assert provenance["git_revision"] == summary["provenance"]["git_revision"] and provenance["seed_count"] == 4
-    config = json.loads(_text(acc, "run/config").removeprefix("```json\n").removesuffix("\n```"))
+    config = _json_text(acc, "run/config")
     assert config["config"] == json.loads((out / "config.json").read_text())
 
 
