@@ -36,6 +36,7 @@ integers:
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -43,6 +44,7 @@ import sapien
 import torch
 from mani_skill.envs.sapien_env import BaseEnv
 from mani_skill.envs.utils.observations import CameraObsTextures
+from mani_skill.render.shaders import PREBUILT_SHADER_CONFIGS, ShaderConfig
 from mani_skill.sensors.camera import CameraConfig
 from mani_skill.utils import sapien_utils
 
@@ -51,7 +53,30 @@ from tasks.errors import TaskError
 from tasks.noise import DepthNoise
 
 CAMERA = "depth_camera"
+FULL_GC_EVERY = 16
+"""A dropped scene's full garbage collection runs at every FULL_GC_EVERY-th reconfiguration
+(see :meth:`CameraTaskEnv._clear`)."""
 _EXTRA_TEXTURES = ("position", "normal", "albedo")
+
+DEPTH_SHADER_DIR = Path(__file__).parent / "shaders" / "depth"
+"""apeloop's shader pack for depth and segmentation alone: the same PositionSegmentation
+texture as ManiSkill's ``minimal`` pack (bit for bit), without its lighting, which lavapipe (the
+CPU Vulkan driver) takes seconds to compile at the first picture of every process."""
+DEPTH_SHADER = ShaderConfig(
+    shader_pack=str(DEPTH_SHADER_DIR),
+    texture_names={"PositionSegmentation": ["position", "depth", "segmentation"]},
+    texture_transforms={
+        "PositionSegmentation": PREBUILT_SHADER_CONFIGS["minimal"].texture_transforms["PositionSegmentation"]
+    },
+)
+
+
+def shader_for(visual: CameraObsTextures, obs_mode: str) -> ShaderConfig:
+    """The camera's shader pack: :data:`DEPTH_SHADER` unless the observation mode reads colour,
+    normals or albedo, or ManiSkill's raw textures (``sensor_data``), which need ``minimal``."""
+    if visual.rgb or visual.normal or visual.albedo or obs_mode == "sensor_data":
+        return PREBUILT_SHADER_CONFIGS["minimal"]
+    return DEPTH_SHADER
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,7 +133,35 @@ class CameraTaskEnv(BaseEnv):
     def _default_sensor_configs(self) -> list[CameraConfig]:
         pose = sapien_utils.look_at(eye=[-0.25, 0.45, 0.75], target=[0.2, 0.0, 0.15])
         w, h = self.camera_size
-        return [CameraConfig(CAMERA, pose=pose, width=w, height=h, fov=np.deg2rad(55), near=0.05, far=3.0)]
+        shader = shader_for(self.obs_mode_struct.visual, self.obs_mode)
+        if shader is DEPTH_SHADER:  # ManiSkill sets the texture formats of its own packs only
+            sapien.render.set_picture_format("PositionSegmentation", "r16g16b16a16sint")
+        return [
+            CameraConfig(
+                CAMERA, pose=pose, width=w, height=h, fov=np.deg2rad(55), near=0.05, far=3.0, shader_config=shader
+            )
+        ]
+
+    def _clear(self) -> None:
+        """ManiSkill's scene clearing, with its full garbage collection at every
+        :data:`FULL_GC_EVERY`-th call only.
+
+        ManiSkill runs ``gc.collect()`` whenever it drops a scene (to release GPU memory at
+        once): a pass over every object of the process, 0.13 s of a 0.19 s drawer reset here and
+        more in a worker holding torch and a model. apeloop's tasks drop the scene at every reset
+        (each episode draws a new object), so the dropped scenes' reference cycles wait for the
+        next full collection instead (at most FULL_GC_EVERY of them wait), or the automatic
+        collector's. :meth:`close` always collects.
+        """
+        self._clears = getattr(self, "_clears", 0) + 1
+        if self._clears % FULL_GC_EVERY == 0:
+            super()._clear()
+            return
+        self._close_viewer()  # then what BaseEnv._clear drops, the same way
+        self.__dict__.update(agent=None, _sensors={}, _human_render_cameras={}, scene=None, _hidden_objects=[])
+
+    def close(self) -> None:
+        super()._clear()
 
     def camera_params(self) -> tuple[FloatArray, FloatArray]:
         """(intrinsics (3, 3), extrinsics (4, 4) world-to-camera), OpenCV conventions.
