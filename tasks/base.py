@@ -28,7 +28,7 @@ from mani_skill.utils.structs.types import SimConfig
 from harness.contract import VIEWPOINTS, ArticulationEstimate, CategorySpec, Goal, Joint, Observation, Part, RobotState
 from harness.contract.geometry import FloatArray, invert_pose, pose_from_wxyz
 from tasks.assets.asset import Asset, ProceduralAsset
-from tasks.assets.build import to_sapien_pose
+from tasks.assets.build import to_sapien_pose, world_pose
 from tasks.assets.collection import load_user_assets
 from tasks.assets.splits import make_instance, split_size
 from tasks.assets.urdf import UrdfAsset
@@ -293,35 +293,40 @@ class ArticulatedTaskEnv(CameraTaskEnv):
         assert self._robot_base is not None
         return RobotState(qpos, tcp, self._robot_base)
 
-    @staticmethod
-    def _world_pose(pose: Any) -> np.ndarray:
-        """(4, 4) of a SAPIEN pose (CPU simulation: read straight from PhysX, which is two orders
-        of magnitude cheaper than ManiSkill's batched wrappers and runs every control step) or of
-        a batched ManiSkill pose."""
-        if isinstance(pose, sapien.Pose):
-            return pose_from_wxyz(np.asarray(pose.p), np.asarray(pose.q))
-        return pose_from_wxyz(pose.p[0].cpu().numpy(), pose.q[0].cpu().numpy())
+    def _ground_truth_arrays(self) -> dict[str, np.ndarray]:
+        """The ground truth as plain arrays, world frame: ``poses`` (P, 4, 4) of the parts, and
+        ``axes``, ``pivots`` (J, 3) and ``states`` (J,) of the child joints, in part order.
+
+        Read with no checks: :meth:`evaluate` puts it in ``info`` at every control step. On the
+        CPU simulation the poses come straight from PhysX (two orders of magnitude cheaper than
+        ManiSkill's batched wrappers).
+        """
+        cpu = not self.gpu_sim_enabled
+        names = self.asset.part_names
+        links = [self.object.links_map[self.asset.part_links[n]] for n in names]
+        active = self.object.active_joints
+        joints = [active[self._joint_index[n]] for n in names[1:]]
+        link_poses = [link._objs[0].entity_pose if cpu else link.pose for link in links]
+        joint_poses = [j._objs[0].get_global_pose() if cpu else j.get_global_pose() for j in joints]
+        poses = np.stack([world_pose(t) @ self.asset.part_offsets[n] for t, n in zip(link_poses, names, strict=True)])
+        frames = np.stack([world_pose(t) for t in joint_poses]).reshape(-1, 4, 4)
+        states = self.joint_states()[[self._joint_index[n] for n in names[1:]]]
+        return {"poses": poses, "axes": frames[:, :3, 0], "pivots": frames[:, :3, 3], "states": states}
 
     def ground_truth(self) -> ArticulationEstimate:
         """Ground-truth articulation, world frame (privileged: the harness decides who sees it)."""
-        parts = []
-        for name in self.asset.part_names:
-            link = self.object.links_map[self.asset.part_links[name]]
-            t = self._world_pose(link._objs[0].entity_pose if not self.gpu_sim_enabled else link.pose)
-            parts.append(Part(name, t @ self.asset.part_offsets[name], self.asset.extents[name]))
-        states = self.joint_states()
+        gt = self._ground_truth_arrays()
+        names = self.asset.part_names
+        parts = tuple(Part(n, gt["poses"][k], self.asset.extents[n]) for k, n in enumerate(names))
         joints = []
-        root = self.asset.part_names[0]
         active = self.object.active_joints
-        for name in self.asset.part_names[1:]:
+        for k, name in enumerate(names[1:]):
             i = self._joint_index[name]
-            t = self._world_pose(
-                active[i]._objs[0].get_global_pose() if not self.gpu_sim_enabled else active[i].get_global_pose()
-            )
-            lim = active[i].get_limits()[0].cpu().numpy() - self._lower[i]
             kind = "revolute" if "revolute" in str(active[i].type[0]) else "prismatic"
-            joints.append(Joint(root, name, kind, t[:3, 0], t[:3, 3], float(states[i]), lim))  # type: ignore[arg-type]
-        return ArticulationEstimate(self.category.name, tuple(parts), tuple(joints))
+            joints.append(
+                Joint(names[0], name, kind, gt["axes"][k], gt["pivots"][k], float(gt["states"][k]), self._limits[i])  # type: ignore[arg-type]
+            )
+        return ArticulationEstimate(self.category.name, parts, tuple(joints))
 
     # ------------------------------------------------------------------ sensing
     def _part_entities(self) -> list[sapien.Entity]:
@@ -369,13 +374,13 @@ class ArticulatedTaskEnv(CameraTaskEnv):
 
     # ------------------------------------------------------------------ evaluation
     def _info_arrays(self) -> dict[str, torch.Tensor]:
-        gt = self.ground_truth()
+        gt = self._ground_truth_arrays()
         return {
-            "gt_part_poses": torch.tensor(np.stack([p.pose for p in gt.parts])[None]),
-            "gt_part_extents": torch.tensor(np.stack([p.extents for p in gt.parts])[None]),
-            "gt_joint_axes": torch.tensor(np.stack([j.axis for j in gt.joints])[None]),
-            "gt_joint_pivots": torch.tensor(np.stack([j.pivot for j in gt.joints])[None]),
-            "gt_joint_states": torch.tensor(np.array([[j.state for j in gt.joints]])),
+            "gt_part_poses": torch.from_numpy(gt["poses"][None]),
+            "gt_part_extents": torch.from_numpy(np.stack([self.asset.extents[n] for n in self.asset.part_names])[None]),
+            "gt_joint_axes": torch.from_numpy(gt["axes"][None].copy()),
+            "gt_joint_pivots": torch.from_numpy(gt["pivots"][None].copy()),
+            "gt_joint_states": torch.from_numpy(gt["states"][None]),
             "target_index": torch.tensor([self.asset.part_names.index(self.target_part)]),
             "progress": torch.tensor([self.progress()]),
             "unstable": torch.tensor([self.unstable()]),

@@ -8,13 +8,20 @@ import numpy as np
 import sapien
 import sapien.physx as physx
 
-from harness.contract.geometry import matrix_to_quat_wxyz
+from harness.contract.geometry import matrix_to_quat_wxyz, pose_from_wxyz
 from tasks.assets.spec import ArticulationSpec, FloatArray
 
 
 def to_sapien_pose(t: FloatArray) -> sapien.Pose:
     """A SAPIEN pose from a (4, 4) matrix."""
     return sapien.Pose(p=np.asarray(t[:3, 3], dtype=np.float32), q=matrix_to_quat_wxyz(t[:3, :3]).astype(np.float32))
+
+
+def world_pose(pose: Any) -> FloatArray:
+    """(4, 4) of a SAPIEN pose or of a batched ManiSkill pose (its first environment's)."""
+    if isinstance(pose, sapien.Pose):
+        return pose_from_wxyz(np.asarray(pose.p), np.asarray(pose.q))
+    return pose_from_wxyz(pose.p[0].cpu().numpy(), pose.q[0].cpu().numpy())
 
 
 def build_articulation(scene: Any, spec: ArticulationSpec, name: str) -> Any:
