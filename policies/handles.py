@@ -99,7 +99,7 @@ def _panel(points: FloatArray, s: HandleSearch) -> tuple[FloatArray, FloatArray]
         return None
     on = points[best]
     origin = on.mean(axis=0)
-    n = np.linalg.svd(on - origin)[2][-1]  # least-squares normal of the inliers
+    n = np.linalg.svd(on - origin, full_matrices=False)[2][-1]  # least-squares normal of the inliers
     return (n if n[0] > 0 else -n), origin
 
 
