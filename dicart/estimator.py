@@ -32,6 +32,7 @@ from dicart.model import (
     point_normals,
     signed_angle,
 )
+from dicart.model.fast_denoise import CachedDenoiser
 from dicart.model.kinematics import HEAD_KEYS
 from harness.contract import CATEGORIES, ArticulationEstimate, CategorySpec, Estimator, Joint, Observation, Part
 from harness.contract.geometry import chordal_mean, make_pose
@@ -227,7 +228,7 @@ class DICArtEstimator(Estimator):
         f, g = net.features(x, None if normals is None else normals.expand(h, -1, -1))
         memory = net.memory(f)
         _, probs = m.diffusion.sample(
-            lambda xt, t: net.denoise(xt, t, memory, g),
+            CachedDenoiser(net, memory, g),  # net.denoise, with the per-observation work done once
             h,
             net.n_tokens,
             self.reverse,
