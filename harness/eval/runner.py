@@ -302,6 +302,10 @@ def run_eval(
     if workers < 0:
         raise RunError(f"workers must be >= 0 (0: in this process), got {workers}")
     _check_backend(backend, address, workers)
+    if backend == "mp" and workers > 0:  # its imports overlap the checks below
+        from harness.eval.workers import worker_context
+
+        worker_context()
     if address is None and workers > (cpus := os.cpu_count() or 1):
         note(f"--workers {workers} is more than this machine's {cpus} CPUs; running {cpus}")
         workers = cpus

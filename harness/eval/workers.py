@@ -5,7 +5,12 @@ once by :func:`open_kit`) and runs the seeds it is sent. A worker that dies duri
 crash in the simulator or the estimator) or exceeds ``episode_timeout`` seconds is killed and
 replaced, and that episode is recorded with failure ``worker_crashed`` or ``worker_timeout`` and
 its cause; the run goes on. Records are deterministic per seed, so any number of workers gives
-the same records as a serial run. The Ray backend (:mod:`harness.eval.ray_workers`) builds its
+the same records as a serial run.
+
+Workers are forked from a *worker server* (:func:`worker_context`): one process, started with the
+driver's environment, that imports the task, policy and episode modules once (about 2.5 s of
+torch, ManiSkill, SAPIEN and MuJoCo); every worker forked from it starts with them imported, and
+the run starts the server before its own checks, so the two overlap. The Ray backend (:mod:`harness.eval.ray_workers`) builds its
 actors with the same kit and records its faults with the same records.
 """
 
@@ -14,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import multiprocessing as mp
+import multiprocessing.forkserver
 import os
 import time
 import traceback
@@ -37,6 +43,44 @@ contend. Measured on 100 oracle drawer episodes (2 cores, start-up included): on
 with the default pools, 75 s with one thread; two workers 60 s against 47 s (the median
 episode's policy time 0.136 s against 0.068 s serial, with the default pools). Ray sets
 ``OMP_NUM_THREADS`` to an actor's CPUs itself."""
+
+
+PRELOAD = ("harness.eval.episode", "harness.eval.factory", "tasks.base", "tasks.envs", "policies.grasp_pull")
+"""The modules the worker server imports once for every worker (see the module doc)."""
+
+_server_pools: dict[str, str | None] | None = None
+
+
+def worker_context() -> Any:
+    """The multiprocessing context the workers start from, with its worker server running.
+
+    The server starts with :data:`THREAD_VARS` at one thread where unset (:func:`one_thread_pools`)
+    and imports :data:`PRELOAD`; it serves every later run of this process, and restarts when
+    those variables change (the pools it imported were sized by them). Every worker then takes
+    the driver's whole environment as it is when the worker starts, as a spawned process would
+    (:func:`_start_worker`). Where fork servers do not exist, workers are spawned (each imports
+    everything itself).
+    """
+    global _server_pools
+    if "forkserver" not in mp.get_all_start_methods():
+        return mp.get_context("spawn")
+    ctx = mp.get_context("forkserver")
+    server = multiprocessing.forkserver._forkserver
+    with one_thread_pools():
+        pools = {k: os.environ.get(k) for k in THREAD_VARS}
+        if _server_pools is not None and pools != _server_pools and hasattr(server, "_stop"):
+            server._stop()  # the next start reads the new sizes
+        ctx.set_forkserver_preload(list(PRELOAD))
+        server.ensure_running()
+        _server_pools = pools
+    return ctx
+
+
+def _start_worker(main: WorkerMain, environ: dict[str, str], *args: Any) -> None:
+    """A worker's first step: the driver's environment (a forked worker has the server's), then ``main``."""
+    os.environ.clear()
+    os.environ.update(environ)
+    main(*args)
 
 
 @contextlib.contextmanager
@@ -128,9 +172,10 @@ every seed it receives with ``("record", EpisodeRecord)``; ``None`` tells it to 
 class _Worker:
     def __init__(self, config: EvalConfig, ctx: Any, rerun_dir: Path | None, main: WorkerMain) -> None:
         self.conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=main, args=(config, child, rerun_dir), daemon=True)
-        with one_thread_pools():  # a spawned process reads its environment when it starts
-            self.proc.start()
+        with one_thread_pools():
+            environ = dict(os.environ)
+        self.proc = ctx.Process(target=_start_worker, args=(main, environ, config, child, rerun_dir), daemon=True)
+        self.proc.start()
         child.close()
         self.seed: int | None = None
         self.started = 0.0
@@ -187,7 +232,7 @@ def run_parallel(
         rerun_dir: Where workers write rerun recordings (None: none).
         worker_main: The workers' body (tests replace it; see :data:`WorkerMain`).
     """
-    ctx = mp.get_context("spawn")
+    ctx = worker_context()
     queue = list(seeds)
     pool: list[_Worker] = []
     make: Callable[[], _Worker] = lambda: _Worker(config, ctx, rerun_dir, worker_main)  # noqa: E731

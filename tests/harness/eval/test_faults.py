@@ -69,8 +69,10 @@ def _children(pid: int) -> Iterator[int]:
 
 
 def _worker_pids(main: int) -> list[int]:
-    """The evaluation workers of a run (multiprocessing children), not their estimator processes."""
-    return [p for p in _children(main) if b"spawn_main" in Path(f"/proc/{p}/cmdline").read_bytes()]
+    """The evaluation workers of a run: the processes its worker server (the run's child that runs
+    multiprocessing's fork server) forked, not their estimator processes."""
+    servers = [p for p in _children(main) if b"forkserver" in Path(f"/proc/{p}/cmdline").read_bytes()]
+    return [w for s in servers for w in _children(s)]
 
 
 def test_kill_9_at_random_moments_loses_nothing_and_duplicates_nothing(tmp_path: Path) -> None:

@@ -13,7 +13,7 @@ import pytest
 
 from harness.eval.config import EvalConfig, RunError
 from harness.eval.records import EpisodeRecord
-from harness.eval.workers import THREAD_VARS, run_parallel
+from harness.eval.workers import PRELOAD, THREAD_VARS, run_parallel, worker_context
 
 pytestmark = pytest.mark.unit
 
@@ -75,3 +75,27 @@ def test_workers_run_one_thread_pools_unless_the_user_set_them(monkeypatch: pyte
     (record,) = run_parallel(CONFIG, [1], workers=1, episode_timeout=30.0, worker_main=_reports_its_thread_pools)
     assert record.error == "OMP_NUM_THREADS=1,OPENBLAS_NUM_THREADS=1,MKL_NUM_THREADS=3"
     assert "OMP_NUM_THREADS" not in os.environ and os.environ["MKL_NUM_THREADS"] == "3"  # the driver's own unchanged
+
+
+def _reports_what_it_started_with(config: EvalConfig, conn: Connection, rerun_dir: Path | None) -> None:
+    """Answers with its parent process, whether apeloop's task module was already imported when
+    it started, and the driver-set variable APELOOP_TEST_VAR."""
+    import sys
+
+    preloaded = "tasks.base" in sys.modules
+    conn.send(("ready", None))
+    while (seed := conn.recv()) is not None:
+        said = f"parent={os.getppid()},preloaded={preloaded},var={os.environ.get('APELOOP_TEST_VAR')}"
+        timing = {"estimate_s": 0.0, "policy_s": 0.0, "sim_s": 0.0, "episode_s": 0.0}
+        conn.send(("record", EpisodeRecord(seed=seed, success=True, failure=None, error=said, timing=timing)))
+
+
+def test_workers_fork_from_the_server_and_see_the_drivers_environment(monkeypatch: pytest.MonkeyPatch) -> None:
+    import multiprocessing.forkserver
+
+    worker_context()  # the server runs (started by an earlier test, or now)
+    monkeypatch.setenv("APELOOP_TEST_VAR", "set after the server started")
+    (record,) = run_parallel(CONFIG, [1], workers=1, episode_timeout=60.0, worker_main=_reports_what_it_started_with)
+    server = multiprocessing.forkserver._forkserver._forkserver_pid
+    assert record.error == f"parent={server},preloaded=True,var=set after the server started"
+    assert server != os.getpid() and all(m in PRELOAD for m in ("tasks.base", "policies.grasp_pull"))
