@@ -7,7 +7,10 @@ Exit status, for every command: 0 done (for ``check``: passed), 1 a regression f
 from __future__ import annotations
 
 import argparse
+import atexit
+import contextlib
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -345,5 +348,20 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
+def run() -> None:
+    """The ``apeloop`` console script: :func:`main`, then exit without tearing the interpreter down.
+
+    Everything a command writes is closed and synced before it returns, and the exit handlers
+    (logging, trackers, Ray, temporary files) still run; what is skipped is Python's module-by-
+    module teardown, 0.7 s of every command once torch and ManiSkill are imported.
+    """
+    code = main()
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):  # a closed pipe (apeloop ... | head)
+            stream.flush()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run()
