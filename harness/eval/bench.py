@@ -12,7 +12,7 @@ from outside, while the benchmark watches its ``episodes.jsonl`` for the moment 
   last record, scaled to all episodes (the first ``W`` records of ``W`` workers land together,
   the other ``n - W`` follow at the pool's steady rate, so ``n (t_last - t_first) / (n - W)``).
   Speed-ups are against the first worker count; the records of every run are compared with the
-  first run's, timings left out (they must be identical: records are deterministic per seed).
+  first run's by seed, timings left out (they must be identical: records are deterministic per seed).
 """
 
 from __future__ import annotations
@@ -84,6 +84,16 @@ def comparable(record: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def same_records(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> bool:
+    """Whether two runs hold the same records by seed, whatever order their workers finished in
+    (:func:`comparable`: timings left out)."""
+
+    def by_seed(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
+        return sorted((comparable(x) for x in records), key=lambda x: int(x["seed"]))
+
+    return by_seed(a) == by_seed(b)
+
+
 def warm_episode_s(records: list[dict[str, Any]], workers: int) -> float:
     """Median ``timing.episode_s`` over the records but each worker's first (``workers`` of them)."""
     times = [r["timing"]["episode_s"] for r in records[max(workers, 1) :]]
@@ -142,7 +152,6 @@ def workers_speedup(
                 r = timed_eval([*args, "--backend", backend], Path(tmp) / f"{backend}-{w}")
                 runs.append({"backend": backend, "workers": w, **r})
     first = runs[0]
-    reference = [comparable(r) for r in first["records"]]
     rows = []
     for r in runs:
         included, excluded = r["wall_s"], excluded_s(r["arrivals_s"], r["workers"])
@@ -155,7 +164,7 @@ def workers_speedup(
                 "speedup_included": first["wall_s"] / included,
                 "speedup_excluded": excluded_s(first["arrivals_s"], first["workers"]) / excluded,
                 "median_episode_s": statistics.median(x["timing"]["episode_s"] for x in r["records"]),
-                "records_identical": [comparable(x) for x in r["records"]] == reference,
+                "records_identical": same_records(r["records"], first["records"]),
             }
         )
     return {"task": task, "estimator": estimator, "episodes": episodes, "runs": rows}

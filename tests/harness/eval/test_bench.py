@@ -47,6 +47,15 @@ def test_comparable_drops_timings_and_latency_only() -> None:
     assert bench.comparable({"seed": 1, "estimate": None}) == {"seed": 1, "estimate": None}
 
 
+@pytest.mark.unit
+def test_same_records_pairs_by_seed_whatever_the_order() -> None:
+    a = [{"seed": s, "success": s % 2 == 0, "timing": {"episode_s": 0.1 * s}} for s in (4, 1, 7)]
+    b = [{**r, "timing": {"episode_s": 9.0}} for r in reversed(a)]
+    assert bench.same_records(a, b)
+    assert not bench.same_records(a, [*b[:2], {**b[2], "success": not b[2]["success"]}])
+    assert not bench.same_records(a, b[:2])
+
+
 @pytest.mark.sim
 def test_a_failing_run_is_one_line_naming_its_error(tmp_path: Path) -> None:
     with pytest.raises(RunError, match=r"failed: apeloop eval: error: unknown task 'Nope'"):
