@@ -12,7 +12,7 @@ import pytest
 pytestmark = pytest.mark.unit
 
 ROOT = Path(__file__).parents[1]
-PACKAGES = ("harness", "tasks", "policies", "dicart")
+PACKAGES = ("harness", "tasks", "policies", "dicart", "baselines")
 THIRD_PARTY_OF_CONTRACT = {"numpy", "scipy"}
 
 
@@ -67,7 +67,7 @@ def test_the_contract_imports_only_itself_numpy_scipy_and_the_standard_library()
 def test_the_harness_reaches_tasks_policies_and_dicart_only_through_registries() -> None:
     for name, targets in _project_edges().items():
         if name.startswith("harness"):
-            up = sorted(t for t in targets if t.split(".")[0] in ("tasks", "policies", "dicart"))
+            up = sorted(t for t in targets if t.split(".")[0] in ("tasks", "policies", "dicart", "baselines"))
             assert not up, f"{name} imports {up}"
 
 
@@ -77,6 +77,17 @@ def test_tasks_and_policies_import_only_the_contract_from_the_harness() -> None:
             bad = sorted(t for t in targets if t.startswith("harness") and not t.startswith("harness.contract"))
             assert not bad, f"{name} imports {bad}"
             assert not any(t.startswith("dicart") for t in targets), f"{name} imports dicart"
+
+
+def test_the_baselines_are_plugins_of_the_public_api() -> None:
+    """A baseline reaches apeloop as a third party's package would: the contract only (its
+    estimator API, categories and registries); A-NCSH shares nothing with DICArt either."""
+    for name, targets in _project_edges().items():
+        if name.startswith("baselines.ancsh"):
+            bad = sorted(t for t in targets if not t.startswith(("harness.contract", "baselines.ancsh")))
+            assert not bad, f"{name} imports {bad}"
+        elif name.split(".")[0] in ("harness", "tasks", "policies", "dicart"):
+            assert not any(t.startswith("baselines") for t in targets), f"{name} imports a baseline"
 
 
 def test_no_module_imports_itself_through_a_cycle() -> None:

@@ -1,0 +1,59 @@
+"""``apeloop train-ancsh``: A-NCSH's training command, registered through the ``apeloop.commands``
+entry point (``ancsh = "baselines.ancsh.cli:register"``). Importing this module is cheap."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from harness.contract import CATEGORIES
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    import torch
+
+    from baselines.ancsh.train import ANCSHTrainConfig, plot_curves, train
+
+    torch.set_num_threads(args.threads)
+    spec = CATEGORIES.get(args.category)
+    config = ANCSHTrainConfig(
+        args.category,
+        revolute=spec.joint_type == "revolute",
+        epochs=args.epochs,
+        batch=args.batch,
+        lr=args.lr,
+        points=args.points,
+        seed=args.seed,
+        width=args.width,
+    )
+    model = train(
+        config,
+        [Path(d) for d in args.data],
+        [Path(d) for d in args.val],
+        Path(args.out),
+        on_epoch=lambda row: print(json.dumps({k: round(v, 5) if isinstance(v, float) else v for k, v in row.items()})),
+    )
+    plot_curves(model.parent / "log.jsonl", model.parent / "curves.png")
+    print(f"wrote {model} and {model.parent / 'curves.png'}")
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    """Add ``train-ancsh`` to ``apeloop``'s subcommands."""
+    p = subparsers.add_parser(
+        "train-ancsh", help="train the A-NCSH baseline on gen-data samples (resumes from OUT/last.pt)"
+    )
+    p.add_argument("--category", required=True, choices=CATEGORIES.names())
+    p.add_argument("--data", nargs="+", required=True, help="gen-data directories of the train split")
+    p.add_argument("--val", nargs="+", required=True, help="gen-data directories of the val split")
+    p.add_argument("--out", required=True)
+    p.add_argument("--epochs", type=int, default=30)
+    p.add_argument("--batch", type=int, default=32)
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--points", type=int, default=512, help="points drawn from each cloud per step")
+    p.add_argument("--width", type=int, default=128)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=2)
+    p.set_defaults(func=_cmd_train)
