@@ -178,9 +178,14 @@ def _cmd_startup(args: argparse.Namespace) -> int:
         f"(median of {runs}; first record after {r['first_record_s']:.2f} s); warm episode "
         f"{r['warm_episode_s']:.3f} s (median of {r['warm_episodes']}-episode run); ratio {r['ratio']:.1f}"
     )
-    if args.json:
-        Path(args.json).write_text(json.dumps(r, indent=2))
+    _write(args.json, r)
     return 0
+
+
+def _write(path: str | None, result: dict[str, Any]) -> None:
+    """``--json PATH``: the benchmark's numbers, as printed and more."""
+    if path:
+        Path(path).write_text(json.dumps(result, indent=2))
 
 
 def _cmd_workers(args: argparse.Namespace) -> int:
@@ -196,8 +201,7 @@ def _cmd_workers(args: argparse.Namespace) -> int:
             f"{x['excluded_s']:>8.1f} {x['speedup_excluded']:>8.2f} {x['median_episode_s']:>9.3f}  "
             f"{'identical' if x['records_identical'] else 'DIFFER'}"
         )
-    if args.json:
-        Path(args.json).write_text(json.dumps(r, indent=2))
+    _write(args.json, r)
     return 0 if all(x["records_identical"] for x in r["runs"]) else 1
 
 
