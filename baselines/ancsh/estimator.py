@@ -86,7 +86,7 @@ class ANCSHEstimator(Estimator):
                 net, config, _ = load_checkpoint(path)
             except ANCSHCheckpointError as exc:
                 raise EstimatorError(f"ancsh: {exc}") from exc
-            if config.category != spec.name or net.config.n_parts != len(spec.parts):
+            if config.category != spec.name or net.config.n_parts - 1 not in spec.child_counts:
                 raise EstimatorError(
                     f"ancsh: {path} is a {config.category!r} model; this observation is a {spec.name!r}"
                 )
@@ -112,7 +112,8 @@ class ANCSHEstimator(Estimator):
             for k, v in net(torch.tensor(x - x.mean(axis=0), dtype=torch.float32)[None]).items()
         }
         labels = out["seg"].argmax(-1)
-        n_parts = len(spec.parts)
+        n_parts = net.config.n_parts  # the layout it was trained on: the category's first parts
+        names = spec.layout(n_parts - 1)
         ys = [out["npcs"][labels == p, p] for p in range(n_parts)]
         xs = [x[labels == p] for p in range(n_parts)]
         fits = [
@@ -131,7 +132,7 @@ class ANCSHEstimator(Estimator):
             parts.append(f)
         frame = ransac_similarity(out["naocs"], x, self._rng, self.threshold, self.iterations)
         assert frame is not None
-        axes, pivots, states = self._joints(spec, out, labels, x, frame, parts)
+        axes, pivots, states = self._joints(spec, n_parts - 1, out, labels, x, frame, parts)
         if self.variant == "ancsh":
             axes_root = axes @ parts[0].rotation  # (J, 3): R_root^T u per row
             parts, refined = refine_with_joints(parts, ys, xs, spec.joint_type, axes_root, states)
@@ -139,15 +140,13 @@ class ANCSHEstimator(Estimator):
                 states = refined
                 axes = axes_root @ parts[0].rotation.T
         estimate_parts = []
-        for name, p, f in zip(spec.parts, range(n_parts), parts, strict=True):
+        for name, p, f in zip(names, range(n_parts), parts, strict=True):
             pose = np.eye(4)
             pose[:3, :3], pose[:3, 3] = f.rotation, f.translation
             estimate_parts.append(Part(name, pose, out["ext_n"][p] * f.scale))
         joints = tuple(
-            Joint(
-                spec.parts[0], child, spec.joint_type, axes[j], pivots[j], float(states[j]), np.array(spec.joint_limits)
-            )
-            for j, child in enumerate(spec.parts[1:])
+            Joint(names[0], child, spec.joint_type, axes[j], pivots[j], float(states[j]), np.array(spec.joint_limits))
+            for j, child in enumerate(names[1:])
         )
         diagnostics = {
             "latency_s": time.perf_counter() - t0,
@@ -159,6 +158,7 @@ class ANCSHEstimator(Estimator):
     def _joints(
         self,
         spec: CategorySpec,
+        n_joints: int,
         out: dict[str, np.ndarray],
         labels: np.ndarray,
         x: np.ndarray,
@@ -166,7 +166,6 @@ class ANCSHEstimator(Estimator):
         parts: list[Similarity],
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Axes, pivots (J, 3) and states (J,) in the camera frame from the NAOCS votes (module doc, step 2)."""
-        n_joints = len(spec.parts) - 1
         axes, pivots, states = np.zeros((n_joints, 3)), np.zeros((n_joints, 3)), np.zeros(n_joints)
         for j in range(n_joints):
             on = labels == j + 1
