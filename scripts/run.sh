@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Set up (idempotent), then apeloop's main job with the shipped defaults: a closed-loop
-# evaluation of DICArt (the shipped checkpoints, 100 reverse steps) beside the oracle (the ceiling)
-# and mean-pose (the floor: the category's mean pose at the observed centroid) on both
-# tasks (held-out test instances, the same seeds), then the report with the paired comparison.
+# evaluation of DICArt (the shipped checkpoints, 100 reverse steps) beside the oracle (the ceiling),
+# mean-pose (the floor: the category's mean pose at the observed centroid) and the A-NCSH baseline
+# (baselines/ancsh, its shipped checkpoints) on both tasks (held-out test instances, the same
+# seeds), then the report with the paired comparison.
 # Rerunning resumes: episodes already recorded are kept, none are repeated.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -10,7 +11,7 @@ bash scripts/setup.sh
 EPISODES=${EPISODES:-20}
 dirs=()
 for task in OpenDrawer-v2 OpenLaptop-v2; do
-  for estimator in oracle mean-pose dicart; do
+  for estimator in oracle mean-pose dicart ancsh; do
     .venv/bin/apeloop eval --task "$task" --estimator "$estimator" --episodes "$EPISODES" --workers 2 \
       --out "runs/$task-$estimator"
     dirs+=("runs/$task-$estimator")
