@@ -8,10 +8,11 @@ its cause; the run goes on. Records are deterministic per seed, so any number of
 the same records as a serial run.
 
 Workers are forked from a *worker server* (:func:`worker_context`): one process, started with the
-driver's environment, that imports the task, policy and episode modules once (about 2.5 s of
+driver's environment, that imports the task, policy and episode modules once (about 2.6 s of
 torch, ManiSkill, SAPIEN and MuJoCo); every worker forked from it starts with them imported, and
-the run starts the server before its own checks, so the two overlap. The Ray backend (:mod:`harness.eval.ray_workers`) builds its
-actors with the same kit and records its faults with the same records.
+the run starts the server before its own checks, so the two overlap. The Ray backend
+(:mod:`harness.eval.ray_workers`) builds its actors with the same kit and records its faults with
+the same records.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import dataclasses
 import multiprocessing as mp
 import multiprocessing.forkserver
 import os
+import sys
 import time
 import traceback
 from collections.abc import Callable, Iterator
@@ -57,9 +59,9 @@ def worker_context() -> Any:
     The server starts with :data:`THREAD_VARS` at one thread where unset (:func:`one_thread_pools`)
     and imports :data:`PRELOAD`; it serves every later run of this process, and restarts when
     those variables change (the pools it imported were sized by them). Every worker then takes
-    the driver's whole environment as it is when the worker starts, as a spawned process would
-    (:func:`_start_worker`). Where fork servers do not exist, workers are spawned (each imports
-    everything itself).
+    the driver's whole environment and ``sys.path`` as they are when the worker starts, as a
+    spawned process would (:func:`_start_worker`). Where fork servers do not exist, workers are
+    spawned (each imports everything itself).
     """
     global _server_pools
     if "forkserver" not in mp.get_all_start_methods():
@@ -76,10 +78,12 @@ def worker_context() -> Any:
     return ctx
 
 
-def _start_worker(main: WorkerMain, environ: dict[str, str], *args: Any) -> None:
-    """A worker's first step: the driver's environment (a forked worker has the server's), then ``main``."""
+def _start_worker(main: WorkerMain, environ: dict[str, str], path: list[str], *args: Any) -> None:
+    """A worker's first step: the driver's environment and module search path (a forked worker
+    has the server's), then ``main``."""
     os.environ.clear()
     os.environ.update(environ)
+    sys.path[:] = path
     main(*args)
 
 
@@ -174,7 +178,8 @@ class _Worker:
         self.conn, child = ctx.Pipe()
         with one_thread_pools():
             environ = dict(os.environ)
-        self.proc = ctx.Process(target=_start_worker, args=(main, environ, config, child, rerun_dir), daemon=True)
+        args = (main, environ, list(sys.path), config, child, rerun_dir)
+        self.proc = ctx.Process(target=_start_worker, args=args, daemon=True)
         self.proc.start()
         child.close()
         self.seed: int | None = None

@@ -79,13 +79,15 @@ def test_workers_run_one_thread_pools_unless_the_user_set_them(monkeypatch: pyte
 
 def _reports_what_it_started_with(config: EvalConfig, conn: Connection, rerun_dir: Path | None) -> None:
     """Answers with its parent process, whether apeloop's task module was already imported when
-    it started, and the driver-set variable APELOOP_TEST_VAR."""
+    it started, the driver-set variable APELOOP_TEST_VAR and whether the driver's added module
+    path reached it."""
     import sys
 
     preloaded = "tasks.base" in sys.modules
     conn.send(("ready", None))
     while (seed := conn.recv()) is not None:
-        said = f"parent={os.getppid()},preloaded={preloaded},var={os.environ.get('APELOOP_TEST_VAR')}"
+        path = "/apeloop/test/path" in sys.path
+        said = f"parent={os.getppid()},preloaded={preloaded},var={os.environ.get('APELOOP_TEST_VAR')},path={path}"
         timing = {"estimate_s": 0.0, "policy_s": 0.0, "sim_s": 0.0, "episode_s": 0.0}
         conn.send(("record", EpisodeRecord(seed=seed, success=True, failure=None, error=said, timing=timing)))
 
@@ -95,7 +97,8 @@ def test_workers_fork_from_the_server_and_see_the_drivers_environment(monkeypatc
 
     worker_context()  # the server runs (started by an earlier test, or now)
     monkeypatch.setenv("APELOOP_TEST_VAR", "set after the server started")
+    monkeypatch.syspath_prepend("/apeloop/test/path")
     (record,) = run_parallel(CONFIG, [1], workers=1, episode_timeout=60.0, worker_main=_reports_what_it_started_with)
     server = multiprocessing.forkserver._forkserver._forkserver_pid
-    assert record.error == f"parent={server},preloaded=True,var=set after the server started"
+    assert record.error == f"parent={server},preloaded=True,var=set after the server started,path=True"
     assert server != os.getpid() and all(m in PRELOAD for m in ("tasks.base", "policies.grasp_pull"))
