@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from scipy.spatial.transform import Rotation
 
 from baselines.ancsh.fit import Similarity, ransac_similarity, refine_with_joints
 from baselines.ancsh.network import ANCSHNet
@@ -42,8 +43,6 @@ VARIANTS = ("ancsh", "npcs")
 
 def _signed_angle(rel: np.ndarray, axis: np.ndarray) -> float:
     """The angle of the rotation ``rel`` about the unit ``axis`` (its rotation vector's component)."""
-    from scipy.spatial.transform import Rotation
-
     return float(Rotation.from_matrix(rel).as_rotvec() @ axis)
 
 
@@ -119,19 +118,15 @@ class ANCSHEstimator(Estimator):
         fits = [
             ransac_similarity(y, xp, self._rng, self.threshold, self.iterations) for y, xp in zip(ys, xs, strict=True)
         ]
-        if fits[0] is None:  # too few root points: fit the root on every point's NAOCS
-            fits[0] = ransac_similarity(out["naocs"], x, self._rng, self.threshold, self.iterations)
-            ys[0], xs[0] = out["naocs"], x
-        root = fits[0]
-        assert root is not None  # len(x) >= 8
-        parts: list[Similarity] = []
-        for p, f in enumerate(fits):
-            if f is None:  # an unseen part takes the root's fit
-                ys[p], xs[p] = ys[0], xs[0]
-                f = root
-            parts.append(f)
         frame = ransac_similarity(out["naocs"], x, self._rng, self.threshold, self.iterations)
-        assert frame is not None
+        assert frame is not None  # len(x) >= 8
+        root = frame if fits[0] is None else fits[0]
+        if fits[0] is None:  # too few root points: the root takes the object's NAOCS fit
+            ys[0], xs[0] = out["naocs"], x
+        for p in range(1, n_parts):
+            if fits[p] is None:  # an unseen part takes the root's fit
+                ys[p], xs[p] = ys[0], xs[0]
+        parts: list[Similarity] = [root if f is None else f for f in fits]
         axes, pivots, states = self._joints(spec, n_parts - 1, out, labels, x, frame, parts)
         if self.variant == "ancsh":
             axes_root = axes @ parts[0].rotation  # (J, 3): R_root^T u per row

@@ -147,26 +147,26 @@ def train(
     data = _tensors(dataset_targets(load_samples(*data_dirs), config.revolute))
     val_raw = load_samples(*val_dirs)
     val = _tensors(dataset_targets({k: v[:val_samples] for k, v in val_raw.items()}, config.revolute))
-    n_parts = int(data["ext_n"].shape[1])
-    net = ANCSHNet(ANCSHConfig(n_parts, width=config.width))
-    opt = torch.optim.Adam(net.parameters(), lr=config.lr)
     steps_per_epoch = math.ceil(len(data["points"]) / config.batch)
     total = steps_per_epoch * config.epochs
-    sched = torch.optim.lr_scheduler.LambdaLR(
-        opt, lambda s: 0.01 + 0.99 * 0.5 * (1 + math.cos(math.pi * min(s / total, 1.0)))
-    )
-    start = 0
     last = out / "last.pt"
+    raw: dict[str, Any] | None = None
     if last.exists():
         net, saved, raw = load_checkpoint(last)
         if saved != config:
             raise ANCSHCheckpointError(f"{last} was trained with {saved}; this run asks for {config}")
-        opt = torch.optim.Adam(net.parameters(), lr=config.lr)
+    else:
+        net = ANCSHNet(ANCSHConfig(int(data["ext_n"].shape[1]), width=config.width))
+    opt = torch.optim.Adam(net.parameters(), lr=config.lr)
+    start = 0
+    if raw is not None:
         opt.load_state_dict(raw["optimizer"])
-        sched = torch.optim.lr_scheduler.LambdaLR(
-            opt, sched.lr_lambdas[0], last_epoch=int(raw["epoch"]) * steps_per_epoch - 1
-        )
         start = int(raw["epoch"])
+    sched = torch.optim.lr_scheduler.LambdaLR(
+        opt,
+        lambda s: 0.01 + 0.99 * 0.5 * (1 + math.cos(math.pi * min(s / total, 1.0))),
+        last_epoch=start * steps_per_epoch - 1,
+    )
     for epoch in range(start, config.epochs):
         t0 = time.perf_counter()
         net.train()

@@ -152,6 +152,7 @@ def workers_speedup(
                 r = timed_eval([*args, "--backend", backend], Path(tmp) / f"{backend}-{w}")
                 runs.append({"backend": backend, "workers": w, **r})
     first = runs[0]
+    first_excluded = excluded_s(first["arrivals_s"], first["workers"])
     rows = []
     for r in runs:
         included, excluded = r["wall_s"], excluded_s(r["arrivals_s"], r["workers"])
@@ -162,7 +163,7 @@ def workers_speedup(
                 "included_s": included,
                 "excluded_s": excluded,
                 "speedup_included": first["wall_s"] / included,
-                "speedup_excluded": excluded_s(first["arrivals_s"], first["workers"]) / excluded,
+                "speedup_excluded": first_excluded / excluded,
                 "median_episode_s": statistics.median(x["timing"]["episode_s"] for x in r["records"]),
                 "records_identical": same_records(r["records"], first["records"]),
             }
