@@ -81,11 +81,19 @@ def test_tasks_and_policies_import_only_the_contract_from_the_harness() -> None:
 
 def test_the_baselines_are_plugins_of_the_public_api() -> None:
     """A baseline reaches apeloop as a third party's package would: the contract only (its
-    estimator API, categories and registries); A-NCSH shares nothing with DICArt either."""
+    estimator API, categories and registries). A-NCSH shares nothing with DICArt either; the
+    continuous twin shares DICArt's encoder, heads and data path by design, and nothing else."""
+    allowed = {
+        "baselines.ancsh": ("harness.contract", "baselines.ancsh"),
+        "baselines.genpose": ("harness.contract", "baselines.genpose", "dicart"),
+    }
     for name, targets in _project_edges().items():
-        if name.startswith("baselines.ancsh"):
-            bad = sorted(t for t in targets if not t.startswith(("harness.contract", "baselines.ancsh")))
+        package = ".".join(name.split(".")[:2])
+        if package in allowed:
+            bad = sorted(t for t in targets if not t.startswith(allowed[package]))
             assert not bad, f"{name} imports {bad}"
+        elif name.startswith("baselines."):
+            raise AssertionError(f"{name}: a baseline package the layer rules do not know")
         elif name.split(".")[0] in ("harness", "tasks", "policies", "dicart"):
             assert not any(t.startswith("baselines") for t in targets), f"{name} imports a baseline"
 

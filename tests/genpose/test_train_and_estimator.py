@@ -1,0 +1,103 @@
+"""The twin's training (resumable, the DICArt part frozen) and its estimator (a plugin through
+the registry) on DICArt's synthetic data and tiny checkpoint: small networks, a few steps."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from baselines.genpose.estimator import GenPoseEstimator
+from baselines.genpose.train import GenPoseCheckpointError, GenPoseTrainConfig, load_checkpoint, train
+from dicart.model import load_network
+from harness.contract import ESTIMATORS, ArticulationEstimate, Goal, Observation, parse_spec
+from harness.contract.estimator import EstimatorError
+from tests.dicart.synthetic import sample
+
+pytestmark = pytest.mark.unit
+
+
+class _Stop(Exception):
+    pass
+
+
+def _config(dicart: Path, **kw: object) -> GenPoseTrainConfig:
+    base = GenPoseTrainConfig("laptop", str(dicart), epochs=2, batch=4, width=16, layers=1, heads=2, val_samples=2)
+    return dataclasses.replace(base, val_steps=2, **kw)  # type: ignore[arg-type]
+
+
+def test_an_interrupted_run_resumes_to_the_same_weights_and_dicart_stays_frozen(
+    tmp_path: Path, synthetic_laptop: Path, tiny_laptop_model: Path
+) -> None:
+    config = _config(tiny_laptop_model)
+    whole = train(config, [synthetic_laptop], [synthetic_laptop], tmp_path / "whole")
+
+    def stop_after_first(row: dict[str, object]) -> None:
+        if row["epoch"] == 1:
+            raise _Stop
+
+    with pytest.raises(_Stop):
+        train(config, [synthetic_laptop], [synthetic_laptop], tmp_path / "cut", on_epoch=stop_after_first)
+    resumed = train(config, [synthetic_laptop], [synthetic_laptop], tmp_path / "cut")
+    a, b = load_checkpoint(whole)[0].state_dict(), load_checkpoint(resumed)[0].state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    log = [json.loads(line) for line in (tmp_path / "cut" / "log.jsonl").read_text().splitlines()]
+    assert [r["epoch"] for r in log] == [1, 2] and all(np.isfinite(r["loss"]) for r in log)
+    source = load_network(tiny_laptop_model)[0].state_dict()
+    shared = {k.removeprefix("dicart."): v for k, v in a.items() if k.startswith("dicart.")}
+    assert shared.keys() == source.keys() and all(torch.equal(shared[k], source[k]) for k in source)
+    with pytest.raises(GenPoseCheckpointError, match="trained with"):  # another configuration cannot resume it
+        train(_config(tiny_laptop_model, epochs=3), [synthetic_laptop], [synthetic_laptop], tmp_path / "cut")
+
+
+def test_checkpoints_are_checked_before_use(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(GenPoseCheckpointError, match="not a readable checkpoint"):
+        load_checkpoint(bad)
+    torch.save({"format": "something else"}, tmp_path / "other.pt")
+    with pytest.raises(GenPoseCheckpointError, match="not a checkpoint of the continuous twin"):
+        load_checkpoint(tmp_path / "other.pt")
+    with pytest.raises(EstimatorError, match="no checkpoint"):
+        GenPoseEstimator(checkpoint=str(tmp_path / "missing.pt")).prepare("laptop")
+    for bad_options in ({"sampler": "ddim"}, {"samples": 0}, {"keep": 0.0}, {"coupling": "maybe"}, {"samples": 65}):
+        with pytest.raises(EstimatorError):
+            GenPoseEstimator(**bad_options)  # type: ignore[arg-type]
+
+
+def test_the_plugin_estimates_through_the_registry(
+    tmp_path: Path, synthetic_laptop: Path, tiny_laptop_model: Path
+) -> None:
+    model = train(_config(tiny_laptop_model, epochs=1), [synthetic_laptop], [synthetic_laptop], tmp_path / "m")
+    s = sample("laptop", np.random.default_rng(9), 256)
+    obs = Observation(
+        np.ones((4, 4), np.float32),
+        np.ones((4, 4), bool),
+        np.eye(3),
+        s["extrinsics"],
+        "laptop",
+        Goal("lid", 1.9),
+        s["points"],
+    )
+    for sampler in ("ode", "sde"):
+        name, options = parse_spec(f"genpose:sampler={sampler},checkpoint={model},samples=5,steps=3,seed=3")
+        est = ESTIMATORS.get(name)(**options)
+        est.prepare("laptop")
+        est.reset(7)
+        first = est.estimate(obs)
+        est.reset(7)
+        again = est.estimate(obs)
+        assert isinstance(first, ArticulationEstimate) and [p.name for p in first.parts] == ["base", "lid"]
+        assert first.joints[0].type == "revolute" and first.diagnostics["kept"] == 3
+        np.testing.assert_array_equal(first.parts[1].pose, again.parts[1].pose)  # seeded: the same estimate
+        est.reset(8)
+        assert not np.array_equal(est.estimate(obs).parts[0].pose, first.parts[0].pose)  # another episode draws anew
+    with pytest.raises(EstimatorError, match="'laptop' model"):
+        GenPoseEstimator(checkpoint=str(model)).prepare("drawer")
+    empty = dataclasses.replace(obs, points=np.zeros((0, 3)))
+    with pytest.raises(EstimatorError, match="empty point cloud"):
+        GenPoseEstimator(checkpoint=str(model)).estimate(empty)
