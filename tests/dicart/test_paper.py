@@ -4,15 +4,16 @@ from __future__ import annotations
 
 import pytest
 
-from dicart.paper import PAPER_ARTIMAGE, compare_to_paper, target_rows
+from dicart.paper import PAPER_ARTIMAGE, PAPER_BASELINES, compare_to_paper, target_rows, to_markdown
 from harness.eval.records import RunSummary
 from tests.dicart.test_cli import _summary
 
 pytestmark = pytest.mark.unit
 
 
-def _run(rot_mean: float, failed: int, task: str = "OpenLaptop-v2") -> RunSummary:
+def _run(rot_mean: float, failed: int, task: str = "OpenLaptop-v2", estimator: str = "") -> RunSummary:
     d = _summary(task)
+    d["estimator"] = estimator or d["estimator"]
     d["per_part"]["base"]["rotation_error_deg"] = {"mean": rot_mean, "median": rot_mean / 2, "n": 10, "failed": failed}
     return RunSummary.from_dict(d)
 
@@ -66,9 +67,37 @@ def test_parts_are_matched_by_name_and_a_fourth_drawer_has_no_paper_number() -> 
     paper = PAPER_ARTIMAGE["drawer"]
     assert [trans[p]["paper_mean"] for p in trans] == [*paper["translation_m"], "-"]
     meets = [trans[p]["meets"] for p in trans]
-    assert meets == [False, True, True, False, False]  # 0.08 m against 0.041, 0.085, 0.091, 0.071 and none
+    assert meets == [False, True, True, False, None]  # 0.08 m against 0.041, 0.085, 0.091, 0.071 and none
     axis = {r["item"]: r for r in rows if r["error"] == "axis angle (deg)"}
     assert [axis[j]["paper_mean"] for j in ("drawer_0", "drawer_1", "drawer_2", "drawer_3")] == [
         *paper["axis_deg"],
         "-",
     ]
+
+
+def test_a_baseline_is_set_against_its_own_row_of_the_paper() -> None:
+    """ancsh runs against A-NCSH's row, genpose against GenPose's; a range gives no verdict."""
+    rows = {(r["item"], r["error"]): r for r in compare_to_paper(_run(5.35, 0, estimator="ancsh:variant=npcs"))}
+    assert rows["base", "rotation (deg)"]["paper_mean"] == PAPER_BASELINES["ancsh"][1]["laptop"]["rotation_deg"][0]
+    assert not rows["base", "rotation (deg)"]["meets"]  # 5.35 > A-NCSH's 5.3
+    assert rows["base", "translation (m)"]["paper_mean"] == "-" and rows["base", "translation (m)"]["meets"] is None
+    genpose = {(r["item"], r["error"]): r for r in compare_to_paper(_run(5.35, 0, estimator="genpose:samples=8"))}
+    assert (
+        genpose["base", "rotation (deg)"]["paper_mean"] == 5.3 and genpose["lid", "rotation (deg)"]["paper_mean"] == 6.1
+    )
+    drawer = _summary("OpenDrawer-v2")
+    drawer["estimator"] = "genpose"
+    drawer["per_part"] = {
+        "body": {
+            "rotation_error_deg": {"mean": 1.0, "median": 1.0, "n": 4, "failed": 0},
+            "translation_error_m": {"mean": 0.01, "median": 0.01, "n": 4, "failed": 0},
+        }
+    }
+    drawer["per_joint"] = {}
+    summary = RunSummary.from_dict(drawer)
+    body = {r["error"]: r for r in compare_to_paper(summary)}
+    assert body["rotation (deg)"]["meets"] and body["translation (m)"]["paper_mean"] == "0.125-0.166"
+    assert body["translation (m)"]["meets"] is None
+    text = to_markdown(summary, compare_to_paper(summary))
+    assert "paper: GenPose" in text and "Table 2, I-II" in text and "| 0.125-0.166 | - |" in text
+    assert "paper: DICArt" in to_markdown(_run(3.0, 0), compare_to_paper(_run(3.0, 0)))
