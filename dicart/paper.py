@@ -92,14 +92,14 @@ def _row(name: str, kind: str, stats: MetricSummary, paper: Paper, key: str, ind
     """One row against ``paper[key]``: the mean of part or joint ``index`` (``-`` where the paper
     has none), or a range (``lo-hi``, with no verdict)."""
     values = paper.get(key)
-    ok = stats.mean is not None and stats.failed == 0
     row = {"item": name, "error": kind, "mean": stats.mean, "median": stats.median, "failed": stats.failed}
     if isinstance(values, tuple):
         return row | {"paper_mean": f"{values[0]:g}-{values[1]:g}", "meets": None}
     value = values[index] if values is not None and 0 <= index < len(values) else None
     if value is None:
         return row | {"paper_mean": "-", "meets": None}
-    return row | {"paper_mean": value, "meets": ok and stats.mean <= value}
+    meets = stats.mean is not None and stats.failed == 0 and stats.mean <= value
+    return row | {"paper_mean": value, "meets": meets}
 
 
 def compare_to_paper(summary: RunSummary) -> list[dict[str, Any]]:
