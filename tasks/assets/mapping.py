@@ -59,6 +59,23 @@ def joint_dynamics(value: Any, children: tuple[str, ...], where: str) -> dict[st
     return out
 
 
+def joint_limits(value: Any, known: dict[str, Any], where: str) -> dict[str, tuple[float, float]]:
+    """The ``joint_limits`` of a mapping: joint name -> (lower, upper), each joint in ``known``."""
+    if not isinstance(value, dict):
+        raise UrdfError(f"{where}: 'joint_limits' must map joint names to [lower, upper], got {value!r}")
+    out: dict[str, tuple[float, float]] = {}
+    for name, lim in value.items():
+        if name not in known:
+            raise UrdfError(f"{where}: 'joint_limits' names {name!r}, not in the URDF (known: {sorted(known)})")
+        if not isinstance(lim, list | tuple) or len(lim) != 2:
+            raise UrdfError(f"{where}: joint_limits of {name!r} must be [lower, upper], got {lim!r}")
+        lo, hi = (number(v, f"{where}: joint_limits of {name!r}", low=-math.inf) for v in lim)
+        if lo > hi:
+            raise UrdfError(f"{where}: joint_limits of {name!r} need lower <= upper, got {lim!r}")
+        out[str(name)] = (lo, hi)
+    return out
+
+
 def link_names(value: Any, key: str, known: dict[str, Any], where: str) -> list[str]:
     """A mapping's list of names (``keep_closed``, ``reverse_joints``), each one of ``known``."""
     if not isinstance(value, list) or not all(isinstance(v, str) for v in value):

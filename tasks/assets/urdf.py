@@ -13,6 +13,8 @@ PartNet-Mobility object (:mod:`tasks.assets.partnet`); by hand it reads::
       "canonical_rotation": {"link_0": [[1,0,0],[0,1,0],[0,0,1]]}, # optional, per link:
                                                                 # columns = canonical x, y, z
                                                                 # expressed in the link frame
+      "joint_limits": {"joint_1": [-2.4, 0]},  # optional: a joint's range, set before anything
+                                            # else (a continuous hinge becomes revolute)
       "reverse_joints": ["joint_1"],        # optional: joints closed at their upper limit
       "keep_closed": ["link_2"],            # optional: movable links (doors) held closed
       "scale": [0.4, 0.7],                  # optional: a factor, or a range drawn per episode
@@ -31,7 +33,7 @@ that part frame, in the URDF's units (before ``scale``).
 
 The tasks load a derived copy of the URDF, written into a cache directory
 (``$APELOOP_CACHE``, else ``$XDG_CACHE_HOME/apeloop`` or ``~/.cache/apeloop``; never the asset
-directory): ``reverse_joints`` negated, ``keep_closed`` links and links on fixed joints welded
+directory): ``joint_limits`` set, ``reverse_joints`` negated, ``keep_closed`` links and links on fixed joints welded
 to their parent at the closed state (their pixels and boxes count as the parent part's), and
 the links above the root part (PartNet-Mobility's empty ``base``) removed, so the task places
 the root part's link itself. Each child part must then hang from the root part's link on a
@@ -73,6 +75,7 @@ MAPPING_KEYS = (
     "parts",
     "orientation",
     "canonical_rotation",
+    "joint_limits",
     "reverse_joints",
     "keep_closed",
     "scale",
@@ -212,6 +215,9 @@ def asset_from_spec(d: Path, spec: Any, map_path: Path) -> UrdfAsset:
         raise UrdfError(f"{map_path}: needs 'category' and a non-empty 'parts' mapping")
     tree = UrdfTree(urdf)
     links = tree.links
+    missing_meshes(tree, d)
+    for name, (lo, hi) in m.joint_limits(spec.get("joint_limits", {}), tree._elems, str(map_path)).items():
+        tree.set_limits(name, lo, hi)
     semantic_links = {line.split()[0] for line in semantics.read_text().splitlines() if line.strip()}
     part_links: dict[str, str] = {str(p): str(link) for p, link in spec["parts"].items()}
     for part, link in part_links.items():
@@ -309,11 +315,39 @@ def asset_from_spec(d: Path, spec: Any, map_path: Path) -> UrdfAsset:
     return dataclasses.replace(asset.at_scale((lo_scale + hi_scale) / 2), scale_range=(lo_scale, hi_scale))
 
 
+def missing_meshes(tree: UrdfTree, d: Path) -> None:
+    """Refuse a URDF that names mesh files (visual or collision) that are not there: the
+    simulator cannot load it, and a part without its meshes has the wrong box.
+
+    Raises:
+        UrdfError: naming the missing files and the links that name them.
+    """
+    missing: dict[str, set[str]] = {}
+    for link, elem in tree.links.items():
+        for mesh in elem.iter("mesh"):
+            name = str(mesh.get("filename", "")).removeprefix("package://")
+            if name and not (d / name).is_file():
+                missing.setdefault(name, set()).add(link)
+    if missing:
+        listed = "; ".join(
+            f"mesh file {d / f} does not exist (link {', '.join(sorted(ls))})" for f, ls in sorted(missing.items())[:5]
+        )
+        more = f" and {len(missing) - 5} more" if len(missing) > 5 else ""
+        raise UrdfError(
+            f"{tree.path}: {listed}{more}; copy the object's directory again from the dataset (its meshes are "
+            "under textured_objs/), or remove the elements that name them"
+        )
+
+
 def _write_derived(tree: UrdfTree, d: Path, spec: dict[str, Any]) -> Path:
     """Write the edited tree (and fixed copies of meshes whose textures are missing) into the
     cache, named by what it was made from; returns the URDF's path."""
     parts = list(spec["parts"].values())
-    edits = {"root": parts[0], "links": sorted(parts), **{k: spec.get(k) for k in ("reverse_joints", "keep_closed")}}
+    edits = {
+        "root": parts[0],
+        "links": sorted(parts),
+        **{k: spec.get(k) for k in ("joint_limits", "reverse_joints", "keep_closed")},
+    }
     made = json.dumps({"format": DERIVED_FORMAT, **edits}, sort_keys=True).encode()
     key = hashlib.sha256(tree.path.read_bytes() + made + str(d.resolve()).encode()).hexdigest()[:16]
     folder = cache_dir() / "urdf" / f"{d.name}-{key}"

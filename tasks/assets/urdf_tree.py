@@ -4,6 +4,8 @@
 kinematics; the closed state of every movable joint is its lower limit) and edits the tree the
 way a user asset's mapping asks:
 
+- :meth:`UrdfTree.set_limits`: a joint gets the range a mapping gives it (a continuous hinge
+  becomes a revolute one);
 - :meth:`UrdfTree.reverse`: a joint that is closed at its upper limit gets its axis and limits
   negated, so that its lower limit is closed and a positive motion opens it;
 - :meth:`UrdfTree.merge`: a link is welded to its parent at its closed state (its visuals and
@@ -242,6 +244,17 @@ class UrdfTree:
         """Whether ``link`` has a visual or a collision element."""
         return any(self.links[link].find(tag) is not None for tag in GEOMETRY)
 
+    def fixed_group(self, link: str) -> list[tuple[str, FloatArray]]:
+        """``link`` and every link hanging from it through fixed joints only (one rigid piece:
+        PartNet-Mobility may split a part into several links), each with its (4, 4) pose in
+        ``link``'s frame; ``link`` first."""
+        out, todo = [], [(link, np.eye(4))]
+        while todo:
+            name, t = todo.pop(0)
+            out.append((name, t))
+            todo += [(j.child, t @ j.origin) for j in self.children(name) if j.type == "fixed"]
+        return out
+
     # ------------------------------------------------------------------ editing
     def reverse(self, name: str) -> None:
         """Negate joint ``name``'s axis and limits: its upper limit becomes the closed state.
@@ -262,6 +275,27 @@ class UrdfTree:
             limit = ET.SubElement(elem, "limit")
         limit.set("lower", f"{-joint.limits[1]:.17g}")
         limit.set("upper", f"{-joint.limits[0]:.17g}")
+        self._read_joints()
+
+    def set_limits(self, name: str, lower: float, upper: float) -> None:
+        """Give joint ``name`` the range [``lower``, ``upper``]; a continuous one becomes revolute.
+
+        Raises:
+            UrdfError: no such joint, it is not movable, or ``lower`` > ``upper``.
+        """
+        joint = self.joint_named(name)
+        if joint.type not in MOVABLE:
+            raise UrdfError(f"{self.path}: joint {name!r} is {joint.type}; only movable joints take limits")
+        if not lower <= upper:
+            raise UrdfError(f"{self.path}: joint {name!r}: limits [{lower}, {upper}] need lower <= upper")
+        elem = self._elems[name]
+        if joint.type == "continuous":
+            elem.set("type", "revolute")
+        limit = elem.find("limit")
+        if limit is None:
+            limit = ET.SubElement(elem, "limit")
+        limit.set("lower", f"{lower:.17g}")
+        limit.set("upper", f"{upper:.17g}")
         self._read_joints()
 
     def _move_into(self, source: str, target: str, t: FloatArray) -> None:
