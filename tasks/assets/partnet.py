@@ -1,21 +1,27 @@
 """Import a PartNet-Mobility object as the dataset ships it (``apeloop asset import DIR``).
 
-:func:`infer_mapping` reads ``meta.json``, ``semantics.txt``, ``mobility_v2.json`` and
-``mobility.urdf`` and writes no matrix by hand: it infers the mapping that
-:mod:`tasks.assets.urdf` loads. The rules, for any object of the format:
+:func:`infer_mapping` reads ``meta.json``, ``semantics.txt``, ``mobility_v2.json`` (or
+``result.json``) and ``mobility.urdf`` and writes no matrix by hand: it infers the mapping that
+:mod:`tasks.assets.urdf` loads. The rules, for any object of the format (the geometry they
+rest on: :mod:`tasks.assets.partnet_geometry`):
 
 - **Category**: ``meta.json``'s ``model_cat`` through :data:`MODEL_CATEGORIES` (``Laptop`` ->
   laptop, ``StorageFurniture`` -> drawer), or the caller's override.
-- **Target parts**: laptop: the one revolute link whose ``semantics.txt`` label names a screen
-  (:data:`TARGET_LABELS`); drawer: every prismatic link labelled ``drawer``.
-- **Root part**: the link the targets hang from, climbed up through fixed joints to the
-  topmost link that has geometry (``free laptop_base``, ``heavy furniture_body``).
-- **Kept closed**: every other movable link (doors, a second screen...): welded to its parent
-  at its closed state, so it counts as the part it hangs from.
-- **Closed state**: of each target and kept-closed joint, the limit at which its link lies
-  nearest the root body's horizontal footprint (a closed lid lies on the base, a closed
-  drawer inside the carcass, an open one out of it); a joint closed at its upper limit is
-  listed in ``reverse_joints``.
+- **Parts** are rigid pieces: a link with every link fixed to it (a drawer whose handle is its
+  own link is one part); a part's label is any of its links' ``semantics.txt`` labels.
+- **Target parts**: laptop: the one revolute (or continuous) hinge whose part is labelled a
+  screen (:data:`TARGET_LABELS`); drawer: every prismatic part labelled ``drawer``.
+- **Root part**: the highest link with geometry in the rigid piece the targets hang from
+  (``free laptop_base``, ``heavy furniture_body``; below PartNet-Mobility's empty ``base``).
+- **Kept closed**: every other movable link (doors, sliding doors, a second screen...): welded
+  to its parent at its closed state, so it counts as the part it hangs from; a continuous
+  joint at 0, the pose the dataset models it in. A drawer behind a closed door (the robot cannot
+  reach it) is kept closed too; a cabinet whose every drawer is, or that has none, is refused.
+- **Closed state**: of each target and kept-closed joint, the limit at which its part sticks
+  out least from the root body's box (a closed lid lies on the base, a closed drawer inside
+  the carcass, an open one out of it); a joint closed at its upper limit is listed in
+  ``reverse_joints``. A laptop hinge without limits gets ``joint_limits``: closed where the lid
+  lies flat on the base, open :data:`~tasks.assets.sizing.FREE_HINGE_OPENING` from there.
 - **Up**: the URDF root frame's z (PartNet-Mobility's meshes are y-up; the fixed joint under the
   empty ``base`` link turns them upright). **Front** (canonical x): drawer: the direction the
   drawers open; laptop: from the hinge towards the base's centre, across the hinge axis (the
@@ -25,8 +31,8 @@
   canonical y); drawers whose centres lie within half a drawer's height form one row.
 - **Scale**: a range that makes the object as large as real ones (:mod:`tasks.assets.sizing`).
 - **Joint dynamics**: :data:`~tasks.assets.sizing.JOINT_DYNAMICS` for every target (the dataset's joints have none).
-- **Handles**: a target's visuals named ``handle-<id>`` where ``mobility_v2.json`` calls part
-  ``<id>`` a handle; see :func:`handle_from_points`.
+- **Handles**: the meshes of a target's part that the dataset names ``handle``
+  (:mod:`tasks.assets.partnet_handles`).
 """
 
 from __future__ import annotations
@@ -38,23 +44,27 @@ from typing import Any
 
 import numpy as np
 
-from tasks.assets.sizing import JOINT_DYNAMICS, SIZES, scale_range
-from tasks.assets.spec import FloatArray, Handle
-from tasks.assets.urdf import MAPPING_FILE, UrdfAsset, UrdfError, asset_from_spec
-from tasks.assets.urdf_tree import Joint, UrdfTree, _geometry_points, _origin
+from tasks.assets import partnet_geometry as g
+from tasks.assets.partnet_handles import handle_ids, handles
+from tasks.assets.sizing import FREE_HINGE_OPENING, JOINT_DYNAMICS, SIZES, scale_range
+from tasks.assets.urdf import MAPPING_FILE, UrdfError, asset_from_spec, missing_meshes
+from tasks.assets.urdf_tree import MOVABLE, Joint, UrdfTree
 from tasks.errors import TaskError
 
 MODEL_CATEGORIES: dict[str, str] = {"Laptop": "laptop", "StorageFurniture": "drawer"}
 """``meta.json`` ``model_cat`` -> apeloop category."""
 TARGET_LABELS: dict[str, tuple[str, ...]] = {"laptop": ("screen", "lid", "display"), "drawer": ("drawer",)}
-TARGET_JOINTS: dict[str, str] = {"laptop": "revolute", "drawer": "prismatic"}
+TARGET_JOINTS: dict[str, tuple[str, ...]] = {"laptop": ("revolute", "continuous"), "drawer": ("prismatic",)}
 ROOT_PART: dict[str, str] = {"laptop": "base", "drawer": "body"}
 
 
 def read_semantics(path: Path) -> dict[str, tuple[str, str]]:
     """``semantics.txt``: link -> (joint word, label), e.g. ``link_1 -> ('hinge', 'screen')``."""
     if not path.is_file():
-        raise UrdfError(f"{path}: missing (a PartNet-Mobility object has semantics.txt)")
+        raise UrdfError(
+            f"{path}: missing (PartNet-Mobility ships one with every object: a line 'link_name joint_type "
+            "label' per link); copy it from the object's download"
+        )
     out: dict[str, tuple[str, str]] = {}
     for n, line in enumerate(path.read_text().splitlines(), 1):
         words = line.split()
@@ -64,35 +74,6 @@ def read_semantics(path: Path) -> dict[str, tuple[str, str]]:
             raise UrdfError(f"{path}: line {n} must be 'link joint_type label', got {line!r}")
         out[words[0]] = (words[1], words[2])
     return out
-
-
-def handle_ids(d: Path) -> dict[int, set[str]]:
-    """The parts ``mobility_v2.json`` names ``handle``: id -> their mesh files (from
-    ``result.json``, for URDFs whose visuals carry no ``handle-<id>`` name); {} without it."""
-    path, result = d / "mobility_v2.json", d / "result.json"
-    if not path.is_file():
-        return {}
-    try:
-        entries = json.loads(path.read_text())
-        ids = {int(p["id"]) for e in entries for p in e.get("parts", []) if p.get("name") == "handle"}
-    except (json.JSONDecodeError, TypeError, KeyError, ValueError, AttributeError) as exc:
-        raise UrdfError(f"{path}: not a PartNet-Mobility part list: {exc}") from exc
-    meshes: dict[int, set[str]] = {i: set() for i in ids}
-
-    def walk(node: Any, owner: int | None) -> None:
-        owner = node.get("id") if node.get("id") in ids else owner
-        if owner is not None:
-            meshes[owner].update(f"textured_objs/{o}.obj" for o in node.get("objs", []))
-        for child in node.get("children", []):
-            walk(child, owner)
-
-    if result.is_file():
-        try:
-            for node in json.loads(result.read_text()):
-                walk(node, None)
-        except (json.JSONDecodeError, TypeError, AttributeError) as exc:
-            raise UrdfError(f"{result}: not a PartNet part tree: {exc}") from exc
-    return meshes
 
 
 def read_category(d: Path, category: str | None) -> str:
@@ -115,143 +96,58 @@ def read_category(d: Path, category: str | None) -> str:
     return MODEL_CATEGORIES[model_cat]
 
 
-def _points(tree: UrdfTree, d: Path, link: str, elems: list[Any]) -> FloatArray:
-    """(N, 3) points of some of ``link``'s geometry elements, in its frame."""
-    pts = [np.zeros((0, 3))]
-    for elem in elems:
-        if (geom := elem.find("geometry")) is not None:
-            where = f"{tree.path}: link {link!r} {elem.tag}"
-            t = _origin(elem, where)
-            pts.append(_geometry_points(geom, d, where) @ t[:3, :3].T + t[:3, 3])
-    return np.concatenate(pts)
+def _labels(tree: UrdfTree, semantics: dict[str, tuple[str, str]], link: str) -> list[str]:
+    """The ``semantics.txt`` labels of ``link``'s part (it and the links fixed to it)."""
+    return [semantics[n][1] for n, _ in tree.fixed_group(link) if n in semantics]
 
 
-def _mesh_name(elem: Any) -> str:
-    mesh = elem.find("geometry/mesh")
-    return str(mesh.get("filename", "")) if mesh is not None else ""
-
-
-def _link_points(tree: UrdfTree, d: Path, link: str, leave_out: frozenset[str] = frozenset()) -> FloatArray:
-    """(N, 3) points of ``link``'s collision geometry (but meshes in ``leave_out``), its frame."""
-    return _points(tree, d, link, [e for e in tree.links[link].findall("collision") if _mesh_name(e) not in leave_out])
-
-
-def _in_root(tree: UrdfTree, link: str, pts: FloatArray, q: dict[str, float] | None = None) -> FloatArray:
-    t = tree.pose(link, q)
-    return pts @ t[:3, :3].T + t[:3, 3]
-
-
-def _closed_at_upper(tree: UrdfTree, joint: Joint, pts: FloatArray, body: FloatArray) -> bool:
-    """Whether ``joint``'s link lies nearer the body's horizontal footprint at its upper limit."""
-    lo, hi = body[:, :2].min(axis=0), body[:, :2].max(axis=0)
-
-    def distance(q: float) -> float:
-        p = _in_root(tree, joint.child, pts, {joint.name: q})[:, :2]
-        centre = (p.min(axis=0) + p.max(axis=0)) / 2
-        return float(np.linalg.norm(np.maximum(0.0, np.maximum(lo - centre, centre - hi))))
-
-    return distance(joint.limits[1]) < distance(joint.limits[0]) - 1e-6
-
-
-def _world_axis(tree: UrdfTree, joint: Joint) -> tuple[FloatArray, FloatArray]:
-    """(pivot, unit axis) of ``joint`` in the URDF root frame, parent closed."""
-    t = tree.pose(joint.parent) @ joint.origin
-    return t[:3, 3], t[:3, :3] @ joint.axis
-
-
-def _front(category: str, tree: UrdfTree, targets: list[Joint], reversed_: set[str], body: FloatArray) -> FloatArray:
-    """Canonical x in the URDF root frame: where the drawers open, or from the hinge to the base."""
-    up = np.array([0.0, 0.0, 1.0])
-    if category == "laptop":
-        pivot, axis = _world_axis(tree, targets[0])
-        if abs(axis @ up) > 0.5:
-            raise UrdfError(f"{tree.path}: the hinge {targets[0].name!r} is not horizontal (axis {axis.round(3)})")
-        x = (body.min(axis=0) + body.max(axis=0)) / 2 - pivot
-        x = x - up * (x @ up)
-        x = x - axis * (x @ axis) / (axis @ axis)
+def _targets(cat: str, tree: UrdfTree, semantics: dict[str, tuple[str, str]], where: Path) -> list[Joint]:
+    """The joints of the target parts; refused, saying what the object has, when there are none."""
+    movable = [j for j in tree.joints.values() if j.type in MOVABLE]
+    labelled = [
+        j for j in movable if any(w in lab for lab in _labels(tree, semantics, j.child) for w in TARGET_LABELS[cat])
+    ]
+    targets = [j for j in labelled if j.type in TARGET_JOINTS[cat]]
+    if targets and (cat == "drawer" or len(targets) == 1):
+        return targets
+    found = ", ".join(f"{j.child} ({' '.join(semantics.get(j.child, ('?', '?')))}, {j.type})" for j in movable)
+    kind, label = " or ".join(TARGET_JOINTS[cat]), " or ".join(TARGET_LABELS[cat])
+    if cat == "laptop" and targets:
+        problem = f"a laptop has one {kind} hinge labelled {label}, this object {len(targets)}"
+    elif cat == "laptop":
+        problem = f"a laptop needs one {kind} hinge labelled {label}; this object has none"
     else:
-        dirs = []
-        for joint in targets:
-            a = _world_axis(tree, joint)[1] * (-1.0 if joint.name in reversed_ else 1.0)
-            a = a - up * (a @ up)
-            dirs.append(a / max(float(np.linalg.norm(a)), 1e-12))
-        x = np.mean(dirs, axis=0)
-        if any(float(a @ x) < np.cos(np.deg2rad(20)) * np.linalg.norm(x) for a in dirs):
-            raise UrdfError(f"{tree.path}: the drawers slide in different directions; cannot tell the front")
-    if np.linalg.norm(x) < 1e-6:
-        raise UrdfError(f"{tree.path}: cannot tell the object's front from its geometry")
-    x = x / np.linalg.norm(x)
-    return np.where(np.abs(x) < 1e-9, 0.0, x)
+        problem = (
+            f"a drawer needs at least one {kind} link labelled {label}; this object has none, so OpenDrawer-v2 "
+            "(which holds doors and other movable parts closed) would have nothing to open"
+        )
+    if labelled and not targets:
+        problem += f" (links labelled {label} hang on other joint types)"
+    raise UrdfError(f"{where}: {problem}; its movable links: {found or 'none'}")
 
 
-def _drawer_order(asset: UrdfAsset) -> list[str]:
-    """The temporary drawer part names, top to bottom, then left to right (ascending y)."""
-    names = list(asset.part_names[1:])
-    z = {n: float(asset.closed_poses[n][2, 3]) for n in names}
-    rows: list[list[str]] = []
-    for n in sorted(names, key=lambda n: -z[n]):
-        if rows and z[rows[-1][0]] - z[n] < min(asset.extents[m][2] for m in (rows[-1][0], n)):  # half a height
-            rows[-1].append(n)
-        else:
-            rows.append([n])
-    return [n for row in rows for n in sorted(row, key=lambda n: float(asset.closed_poses[n][1, 3]))]
+def _root(tree: UrdfTree, d: Path, targets: list[Joint]) -> tuple[str, str]:
+    """(root part's link, top of its rigid piece): the highest link with geometry in the piece
+    the targets hang from (the biggest one where several are as high)."""
+    tops = set()
+    for joint in targets:
+        link = joint.parent
+        while link in tree.joints and tree.joints[link].type == "fixed":
+            link = tree.joints[link].parent
+        tops.add(link)
+    if len(tops) != 1:
+        raise UrdfError(f"{tree.path}: the target parts hang from different bodies {sorted(tops)}")
+    top = tops.pop()
+    solid = [n for n, _ in tree.fixed_group(top) if tree.links[n].find("collision") is not None]
+    if not solid:
+        raise UrdfError(f"{tree.path}: the body the target parts hang from ({top!r}) has no collision geometry")
+    high = [n for n in solid if tree.depth(n) == min(tree.depth(m) for m in solid)]
 
+    def size(link: str) -> float:
+        p = g.part_points(tree, d, link)
+        return float(np.prod(p.max(axis=0) - p.min(axis=0)))
 
-def handle_from_points(part: str, handle: FloatArray, rest: FloatArray, half: FloatArray) -> Handle:
-    """A :class:`Handle` from its mesh points and the part's other points, all in the part frame.
-
-    The normal is the box face the handle reaches (the front, +x, when it does); the axis is the
-    handle's longer side across it; thickness its size along the third axis; clearance its
-    protrusion beyond the rest of the part less that thickness (a bar on posts has the posts'
-    length; a knob or a flush grip about none); the centre is the bar's middle.
-    """
-    reach = np.stack([handle.max(axis=0), -handle.min(axis=0)])  # (sign, axis) how far it reaches
-    gaps = np.stack([half, half]) - reach
-    touching = gaps <= np.maximum(0.002, 0.02 * np.stack([half, half]))
-    sign, k = (0, 0) if touching[0, 0] else np.unravel_index(int(np.argmin(gaps)), gaps.shape)
-    s = 1.0 if sign == 0 else -1.0
-    others = [i for i in range(3) if i != k]
-    size = handle.max(axis=0) - handle.min(axis=0)
-    a, t = (others[0], others[1]) if size[others[0]] >= size[others[1]] else (others[1], others[0])
-    panel = float((s * rest[:, k]).max()) if len(rest) else float(reach[sign, k] - size[k])
-    protrusion = max(0.0, float(reach[sign, k]) - panel)
-    depth = min(float(size[t]), protrusion) if protrusion > 0 else float(size[k])
-    centre = (handle.max(axis=0) + handle.min(axis=0)) / 2
-    centre[k] = s * (float(reach[sign, k]) - depth / 2)
-    return Handle(
-        part,
-        centre,
-        np.eye(3)[a],
-        s * np.eye(3)[k],
-        float(size[a]),
-        float(size[t]),
-        max(0.0, protrusion - float(size[t])),
-    )
-
-
-def _handles(tree: UrdfTree, d: Path, asset: UrdfAsset, ids: dict[int, set[str]]) -> dict[str, Handle]:
-    out: dict[str, Handle] = {}
-    for part in asset.part_names[1:]:
-        link, off = asset.part_links[part], asset.part_offsets[part]
-        groups: dict[int, list[Any]] = {}
-        for elem in tree.links[link].findall("visual"):
-            label, _, pid = str(elem.get("name", "")).rpartition("-")
-            owner = [i for i, files in ids.items() if _mesh_name(elem) in files]
-            if label == "handle" and pid.isdigit() and int(pid) in ids:
-                groups.setdefault(int(pid), []).append(elem)
-            elif owner:
-                groups.setdefault(owner[0], []).append(elem)
-        if not groups:
-            continue
-        handle_meshes = frozenset(_mesh_name(e) for elems in groups.values() for e in elems)
-        rest = (_link_points(tree, d, link, handle_meshes) - off[:3, 3]) @ off[:3, :3]
-        found = []
-        for elems in groups.values():
-            local = (_points(tree, d, link, elems) - off[:3, 3]) @ off[:3, :3]
-            found.append(handle_from_points(part, local, rest, asset.extents[part]))
-        # Several handles on one part: take the one nearest the middle of the face it is on.
-        out[part] = min(found, key=lambda h: float(np.linalg.norm(h.center - h.normal * (h.normal @ h.center))))
-    return out
+    return (high[0] if len(high) == 1 else max(high, key=size)), top
 
 
 def infer_mapping(directory: str | Path, category: str | None = None) -> tuple[dict[str, Any], list[str]]:
@@ -272,48 +168,56 @@ def infer_mapping(directory: str | Path, category: str | None = None) -> tuple[d
     cat = read_category(d, category)
     tree = UrdfTree(d / "mobility.urdf")
     semantics = read_semantics(d / "semantics.txt")
-    kind, labels = TARGET_JOINTS[cat], TARGET_LABELS[cat]
-    movable = [j for j in tree.joints.values() if j.type in ("revolute", "prismatic", "continuous")]
-    targets = [j for j in movable if j.type == kind and any(w in semantics.get(j.child, ("", ""))[1] for w in labels)]
-    if not targets or (cat == "laptop" and len(targets) > 1):
-        found = {j.child: semantics.get(j.child) for j in movable}
-        raise UrdfError(
-            f"{d / 'semantics.txt'}: a {cat} needs {'one' if cat == 'laptop' else 'at least one'} {kind} link "
-            f"labelled {' or '.join(labels)}; movable links: {found}"
+    missing_meshes(tree, d)
+    targets = _targets(cat, tree, semantics, d / "semantics.txt")
+    root, top = _root(tree, d, targets)
+    body = g.in_root(tree, top, g.part_points(tree, d, top))
+    box = (body.min(axis=0), body.max(axis=0))
+    warnings: list[str] = []
+    limits: dict[str, list[float]] = {}
+    for joint in [j for j in targets if j.type == "continuous"]:
+        lo, hi = g.hinge_range(tree, joint, g.part_points(tree, d, joint.child), body, FREE_HINGE_OPENING)
+        limits[joint.name] = [round(lo, 6), round(hi, 6)]
+        tree.set_limits(joint.name, *limits[joint.name])
+        warnings.append(
+            f"the hinge {joint.name!r} has no limits (continuous): closed where the lid lies flat, "
+            f"{np.rad2deg(FREE_HINGE_OPENING):.0f} degrees of opening assumed ('joint_limits')"
         )
-    roots = set()
-    for joint in targets:
-        link = joint.parent
-        while link in tree.joints and tree.joints[link].type == "fixed" and tree.has_geometry(tree.joints[link].parent):
-            link = tree.joints[link].parent
-        roots.add(link)
-    if len(roots) != 1:
-        raise UrdfError(f"{tree.path}: the target parts hang from different bodies {sorted(roots)}")
-    root = roots.pop()
-    body = _in_root(tree, root, _link_points(tree, d, root))
-    if len(body) == 0:
-        raise UrdfError(f"{tree.path}: the root link {root!r} has no collision geometry")
-    closed = [j for j in movable if j not in targets]
+    targets = [tree.joints[j.child] for j in targets]
+    closed = [j for j in tree.joints.values() if j.type in MOVABLE and j not in targets]
     reversed_ = {
         j.name
         for j in (*targets, *closed)
-        if j.type != "continuous" and _closed_at_upper(tree, j, _link_points(tree, d, j.child), body)
+        if j.type != "continuous" and g.closed_at_upper(tree, j, g.part_points(tree, d, j.child), box)
     }
-    front = _front(cat, tree, targets, reversed_, body)
+    front = g.front(cat, tree, targets, reversed_, body)
+    if cat == "drawer":
+        shut = {j.name: j.limits[1] if j.name in reversed_ else j.limits[0] for j in (*targets, *closed)}
+        hidden = g.hidden_drawers(tree, d, targets, closed, shut, front)
+        if len(hidden) == len(targets):
+            raise UrdfError(
+                f"{tree.path}: every drawer lies behind a closed door ("
+                + ", ".join(f"{k} behind {v}" for k, v in hidden.items())
+                + "); the robot cannot reach one, and OpenDrawer-v2 holds doors closed"
+            )
+        for link, door in hidden.items():
+            warnings.append(f"the drawer {link} lies behind the closed door {door}: kept closed, not a part")
+        closed += [j for j in targets if j.child in hidden]
+        targets = [j for j in targets if j.child not in hidden]
     spec: dict[str, Any] = {
         "category": cat,
         "parts": {ROOT_PART[cat]: root, **{f"part_{i}": j.child for i, j in enumerate(targets)}},
         "orientation": {"up": [0.0, 0.0, 1.0], "front": [round(float(v), 6) for v in front]},
+        **({"joint_limits": limits} if limits else {}),
         "reverse_joints": sorted(reversed_),
         "keep_closed": [j.child for j in closed],
     }
     asset = asset_from_spec(d, spec, d / MAPPING_FILE)
-    order = [ROOT_PART[cat], *_drawer_order(asset)] if cat == "drawer" else list(asset.part_names)
+    order = [ROOT_PART[cat], *g.drawer_order(asset)] if cat == "drawer" else list(asset.part_names)
     child_names = ["lid"] if cat == "laptop" else [f"drawer_{i}" for i in range(len(order) - 1)]
     rename = dict(zip(order, [ROOT_PART[cat], *child_names], strict=True))
     spec["parts"] = {rename[p]: asset.part_links[p] for p in order}
     asset = asset_from_spec(d, spec, d / MAPPING_FILE)
-    warnings = []
     half = asset.extents[asset.part_names[0]]
     if cat == "laptop" and int(np.argmin(half)) != 2:
         warnings.append(f"the base is not thinnest along up (half sizes {half.round(3).tolist()}): is it upright?")
@@ -334,7 +238,7 @@ def infer_mapping(directory: str | Path, category: str | None = None) -> tuple[d
             "thickness": round(h.thickness, 5),
             "clearance": round(h.clearance, 5),
         }
-        for p, h in _handles(tree, d, asset, handle_ids(d)).items()
+        for p, h in handles(tree, d, asset, handle_ids(d), semantics).items()
     }
     try:
         model_cat = json.loads((d / "meta.json").read_text()).get("model_cat")

@@ -4,6 +4,8 @@ normalised to about unit size and its joints carry no dynamics."""
 
 from __future__ import annotations
 
+import math
+
 SIZES: dict[str, tuple[str, int, tuple[float, float]]] = {
     # Real laptops are 0.30-0.40 m wide (13 to 17 inch); PartNet-Mobility's are about 1.1-1.5.
     "laptop": ("width", 1, (0.30, 0.40)),
@@ -25,6 +27,9 @@ JOINT_DYNAMICS: dict[str, dict[str, float]] = {
     "drawer": {"friction": 0.02, "damping": 3.0},
 }
 """Per category: the friction and damping written for every target joint."""
+FREE_HINGE_OPENING = math.radians(140.0)
+"""How far (rad) a laptop hinge without limits (``continuous``) is taken to open from closed:
+the middle of the procedural laptops' 130-150 degrees."""
 
 
 def scale_range(category: str, raw: float, top: float) -> tuple[tuple[float, float], str]:
