@@ -39,7 +39,15 @@ def fit_problem(asset: UrdfAsset, category: CategorySpec, success_amount: float,
     layout = category.layout_problem(asset.part_names)
     if layout is None:
         return reach_problem(asset, success_amount, category.task_id)
-    return f"{where}: {category.task_id} cannot run it: {layout} (part names and order: docs/parts.md)"
+    extra = asset.part_names[len(category.parts) :]
+    fix = (
+        f"; to run it with {len(category.children)} of them, move the links of {', '.join(extra)} "
+        f"({', '.join(asset.part_links[p] for p in extra)}) from 'parts' to 'keep_closed' in its mapping file "
+        "and drop their 'joint_dynamics' and 'handles' entries (the task then holds them shut)"
+        if extra
+        else ""
+    )
+    return f"{where}: {category.task_id} cannot run it: {layout} (part names and order: docs/parts.md){fix}"
 
 
 def reach_problem(asset: UrdfAsset, success_amount: float, task_id: str) -> str | None:
@@ -52,6 +60,11 @@ def reach_problem(asset: UrdfAsset, success_amount: float, task_id: str) -> str 
         travel = asset.travel(part, scale)
         if travel >= success_amount - 1e-9:
             continue
+        if hi <= lo:
+            return (
+                f"{asset.urdf}: part {part!r} (link {link!r}) cannot move: joint {joint!r} has limits "
+                f"[{lo:.3f}, {hi:.3f}]; give it its range in mobility.urdf (<limit lower=... upper=...>)"
+            )
         if asset.joint_types[part] == "revolute":
             deg, need = np.rad2deg(travel), np.rad2deg(success_amount)
             return (
@@ -61,7 +74,7 @@ def reach_problem(asset: UrdfAsset, success_amount: float, task_id: str) -> str 
                 f"success_angle_deg=...)), or raise the joint's upper limit in mobility.urdf if the real hinge "
                 "opens that far"
             )
-        need_scale = success_amount / (hi - lo) if hi > lo else float("inf")
+        need_scale = success_amount / (hi - lo)
         return (
             f"{asset.urdf}: part {part!r} (link {link!r}) slides only {travel:.3f} m at scale {scale:.4g} (joint "
             f"{joint!r}, limits [{lo:.3f}, {hi:.3f}] before scale), short of the {success_amount:.3f} m {task_id} "
