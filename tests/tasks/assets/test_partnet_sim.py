@@ -10,10 +10,11 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+import tasks.envs  # noqa: F401  (registers the tasks, for this file run alone)
 from harness.contract import DRAWER, LAPTOP, ArticulationEstimate
 from harness.contract.geometry import invert_pose
 from tasks.assets.partnet import import_asset
-from tasks.assets.sizing import DRAWER_REACH, SIZES
+from tasks.assets.sizing import DRAWER_REACH, FREE_HINGE_OPENING, SIZES
 from tasks.assets.urdf import load_urdf_asset
 from tasks.open_drawer import OpenDrawerEnv
 from tests.tasks.assets.partnet_fixture import DEV_ASSETS, dev_objects, link_copy, write_laptop
@@ -82,6 +83,20 @@ def test_a_synthetic_partnet_laptop_stands_upright_in_the_task(tmp_path: Path) -
         task: Any = env.unwrapped
         scales.add(task.asset.scale)
     assert len(scales) == 2  # drawn per episode
+    env.close()
+
+
+def test_a_synthetic_laptop_with_a_hinge_without_limits_runs_in_the_task(tmp_path: Path) -> None:
+    d = write_laptop(tmp_path / "free")
+    urdf = (d / "mobility.urdf").read_text()
+    (d / "mobility.urdf").write_text(
+        urdf.replace('type="revolute"', 'type="continuous"').replace('<limit lower="-1.5707963" upper="0.6"/>', "")
+    )
+    import_asset(d)
+    env = gym.make(LAPTOP.task_id, obs_mode="none", control_mode="pd_joint_delta_pos", asset=str(d))
+    _check_laptop(env, 0)
+    task: Any = env.unwrapped
+    assert task.asset.joint_types["lid"] == "revolute" and task.asset.travel("lid") == pytest.approx(FREE_HINGE_OPENING)
     env.close()
 
 
