@@ -124,7 +124,7 @@ class GenPoseEstimator(Estimator):
         memory, g, kin_t = net.condition(x, normals)
         h = self.samples
         poses = sample(
-            lambda v, s: net.denoise(v, s, memory.expand(h, -1, -1), g.expand(h, -1)),
+            net.sampling_denoiser(memory, g),  # net.denoise, the point memory's projections computed once
             (h, net.n_parts),
             self.steps,
             self.sampler,

@@ -21,8 +21,9 @@ import dataclasses
 import torch
 from torch import nn
 
-from baselines.genpose.edm import POSE_DIM, preconditioning
+from baselines.genpose.edm import POSE_DIM, Denoiser, preconditioning
 from dicart.model import DICArtNet, timestep_embedding
+from dicart.model.fast_denoise import cache_layers, run_layers
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,11 +81,31 @@ class GenPoseNet(nn.Module):
         f, g = self.dicart.features(points, normals)
         return self.dicart.memory(f), g, self.dicart.kinematics(g)
 
-    def denoise(self, x: torch.Tensor, sigma: torch.Tensor, memory: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
-        """D(x; sigma) (B, P, 9) of noisy pose vectors x (B, P, 9) at noise levels sigma (B,)."""
-        c_skip, c_out, c_in, c_noise = preconditioning(sigma)
+    def _tokens(self, x: torch.Tensor, sigma: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
+        """The decoder's input tokens (B, P, W): embedded preconditioned poses plus conditioning."""
+        _, _, c_in, c_noise = preconditioning(sigma)
         emb = timestep_embedding(c_noise * 1000.0, self.config.width, 1000)  # the sinusoids of c_noise
         cond = self.noise_mlp(emb) + self.cond_proj(g)  # (B, W)
-        h = self.pose_in(c_in[:, None, None] * x) + self.part_embed + cond[:, None]
-        out = self.pose_out(self.decoder(h, self.memory_proj(memory)))
-        return c_skip[:, None, None] * x + c_out[:, None, None] * out
+        return self.pose_in(c_in[:, None, None] * x) + self.part_embed + cond[:, None]
+
+    def _output(self, x: torch.Tensor, sigma: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+        c_skip, c_out, _, _ = preconditioning(sigma)
+        return c_skip[:, None, None] * x + c_out[:, None, None] * self.pose_out(h)
+
+    def denoise(self, x: torch.Tensor, sigma: torch.Tensor, memory: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
+        """D(x; sigma) (B, P, 9) of noisy pose vectors x (B, P, 9) at noise levels sigma (B,)."""
+        h = self.decoder(self._tokens(x, sigma, g), self.memory_proj(memory))
+        return self._output(x, sigma, h)
+
+    @torch.no_grad()
+    def sampling_denoiser(self, memory: torch.Tensor, g: torch.Tensor) -> Denoiser:
+        """:meth:`denoise` for one cloud's memory (1, M, width) and global feature (1, 2C), for any
+        number of candidates: the cross-attention keys and values projected once
+        (:func:`dicart.model.fast_denoise.cache_layers`), in inference only."""
+        layers = cache_layers(self.decoder, self.memory_proj(memory), self.config.heads)
+
+        def denoiser(x: torch.Tensor, sigma: torch.Tensor) -> torch.Tensor:
+            h = run_layers(layers, self._tokens(x, sigma, g.expand(len(x), -1)), self.config.heads)
+            return self._output(x, sigma, h)
+
+        return denoiser

@@ -101,3 +101,20 @@ def test_the_plugin_estimates_through_the_registry(
     empty = dataclasses.replace(obs, points=np.zeros((0, 3)))
     with pytest.raises(EstimatorError, match="empty point cloud"):
         GenPoseEstimator(checkpoint=str(model)).estimate(empty)
+
+
+def test_the_sampling_denoiser_is_the_network_s(
+    tmp_path: Path, synthetic_laptop: Path, tiny_laptop_model: Path
+) -> None:
+    """The cached path (one cloud's keys and values for every candidate) computes net.denoise."""
+    model = train(_config(tiny_laptop_model, epochs=1), [synthetic_laptop], [synthetic_laptop], tmp_path / "m")
+    net = load_checkpoint(model)[0]
+    gen = torch.Generator().manual_seed(0)
+    points = torch.randn(1, 64, 3, generator=gen) * 0.1
+    normals = torch.nn.functional.normalize(torch.randn(1, 64, 3, generator=gen), dim=-1)
+    memory, g, _ = net.condition(points, normals)
+    x = torch.randn(5, net.n_parts, 9, generator=gen)
+    sigma = torch.tensor([3.0, 1.0, 0.3, 0.05, 0.002])
+    with torch.no_grad():
+        want = net.denoise(x, sigma, memory.expand(5, -1, -1), g.expand(5, -1))
+    torch.testing.assert_close(net.sampling_denoiser(memory, g)(x, sigma), want, rtol=1e-5, atol=1e-6)
