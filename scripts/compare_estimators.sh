@@ -2,7 +2,9 @@
 # The closed-loop comparison of every estimator apeloop ships, per task, on the same held-out
 # seeds, with clean depth and with --depth-noise realistic:
 #   oracle (the ceiling), noisy oracles (5 deg; 2 cm), dummy, mean-pose (the floor), dicart and
-#   its ablations (reverse=commit, reverse=vanilla, coupling=off), ancsh and ancsh:variant=npcs;
+#   its ablations (reverse=commit, reverse=vanilla, coupling=off), ancsh and ancsh:variant=npcs,
+#   genpose (DICArt's continuous twin), genpose:sampler=sde and genpose:samples=1,keep=1 (one
+#   candidate, as dicart's one hypothesis);
 # then, per task and noise setting, the paired comparisons (apeloop compare: exact McNemar of every
 # run against the oracle and against dicart, and the rank correlation between error and success
 # across all of them), the accuracy table, and one report with the tolerance sweep's predicted
@@ -19,14 +21,15 @@ NOISES=${NOISES:-"none realistic"}
 WORKERS=${WORKERS:-2}
 OUT=${OUT:-runs/compare}
 ESTIMATORS=(oracle "noisy-oracle:rot_deg=5" "noisy-oracle:trans_m=0.02" dummy mean-pose dicart
-  dicart:reverse=commit dicart:reverse=vanilla dicart:coupling=off ancsh ancsh:variant=npcs)
+  dicart:reverse=commit dicart:reverse=vanilla dicart:coupling=off ancsh ancsh:variant=npcs
+  genpose genpose:sampler=sde genpose:samples=1,keep=1)
 mkdir -p "$OUT"
 # shellcheck disable=SC2086  # TASKS is a list
 .venv/bin/apeloop sweep --task $TASKS --episodes "$SWEEP_EPISODES" --workers "$WORKERS" --out "$OUT/sweep"
 all=()
 for noise in $NOISES; do
   runs=()
-  diffusion=()
+  learned=()
   for task in $TASKS; do
     dirs=()
     for estimator in "${ESTIMATORS[@]}"; do
@@ -34,7 +37,7 @@ for noise in $NOISES; do
       .venv/bin/apeloop eval --task "$task" --estimator "$estimator" --depth-noise "$noise" \
         --episodes "$EPISODES" --workers "$WORKERS" --quiet --out "$dir"
       dirs+=("$dir")
-      [[ $estimator == dicart* ]] && diffusion+=("$dir")
+      [[ $estimator == dicart* || $estimator == ancsh* || $estimator == genpose* ]] && learned+=("$dir")
     done
     dicart="$OUT/$noise/$task-dicart"
     .venv/bin/apeloop compare "${dirs[@]}" --json "$OUT/$noise/compare-$task-vs-oracle.json" \
@@ -45,8 +48,8 @@ for noise in $NOISES; do
       | tee "$OUT/$noise/compare-$task-vs-dicart.md"
     runs+=("${dirs[@]}")
   done
-  # the paper's rows are DICArt's: the accuracy table covers DICArt and its ablations
-  .venv/bin/apeloop accuracy "${diffusion[@]}" --json "$OUT/$noise/accuracy.json" | tee "$OUT/$noise/accuracy.md"
+  # the learned estimators' errors, each beside the paper's row of its method
+  .venv/bin/apeloop accuracy "${learned[@]}" --json "$OUT/$noise/accuracy.json" | tee "$OUT/$noise/accuracy.md"
   .venv/bin/apeloop report "${runs[@]}" "$OUT/sweep" --out "$OUT/$noise/report"
   all+=("${runs[@]}")
 done

@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # Set up (idempotent), then apeloop's main job with the shipped defaults: a closed-loop
 # evaluation of DICArt (the shipped checkpoints, 100 reverse steps) beside the oracle (the ceiling),
-# mean-pose (the floor: the category's mean pose at the observed centroid) and the A-NCSH baseline
-# (baselines/ancsh, its shipped checkpoints) on both tasks (held-out test instances, the same
-# seeds), then the report with the paired comparison.
+# mean-pose (the floor: the category's mean pose at the observed centroid), the A-NCSH baseline
+# (baselines/ancsh) and DICArt's continuous-diffusion twin (baselines/genpose), each with its shipped
+# checkpoints, on both tasks (held-out test instances, the same seeds), then the report with the
+# paired comparison and the learned estimators' errors beside the paper's rows of their methods.
 # Rerunning resumes: episodes already recorded are kept, none are repeated.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -11,11 +12,11 @@ bash scripts/setup.sh
 EPISODES=${EPISODES:-20}
 dirs=()
 for task in OpenDrawer-v2 OpenLaptop-v2; do
-  for estimator in oracle mean-pose dicart ancsh; do
+  for estimator in oracle mean-pose dicart ancsh genpose; do
     .venv/bin/apeloop eval --task "$task" --estimator "$estimator" --episodes "$EPISODES" --workers 2 \
       --out "runs/$task-$estimator"
     dirs+=("runs/$task-$estimator")
   done
 done
 .venv/bin/apeloop report "${dirs[@]}" --out runs/report
-.venv/bin/apeloop accuracy runs/*-v2-dicart | tee runs/report/accuracy.md
+.venv/bin/apeloop accuracy runs/*-v2-dicart runs/*-v2-ancsh runs/*-v2-genpose | tee runs/report/accuracy.md

@@ -1,6 +1,7 @@
 """The same seeds give the same episode records as the code that wrote the committed reference
 (``tests/fixtures/reference/``): every field but the timings, to the last digit, for the oracle,
-the noisy oracle and DICArt on both tasks, DICArt through the process boundary."""
+the noisy oracle, DICArt and the two shipped baselines (A-NCSH, the continuous twin) on both
+tasks, the learned ones through the process boundary."""
 
 from __future__ import annotations
 
@@ -55,7 +56,7 @@ def _diff(a: Any, b: Any, path: str, out: list[str], rel: float = 0.0, abs_: flo
 @pytest.mark.parametrize("task", ["OpenDrawer-v2", "OpenLaptop-v2"])
 def test_seeded_episodes_reproduce_the_reference(task: str) -> None:
     rows = _reference()[task]
-    assert len(rows) == 9
+    assert len(rows) == 15
     config = EvalConfig(task, "oracle", episodes=3, seed=0)
     env = make_task_env(config)
     policy = make_policy(config.policy)
@@ -64,7 +65,7 @@ def test_seeded_episodes_reproduce_the_reference(task: str) -> None:
     try:
         for row in rows:
             spec, want = row["estimator"], row["record"]
-            if spec not in estimators:  # dicart in its own process, the oracles in this one
+            if spec not in estimators:  # the learned ones in their own processes, the oracles in this one
                 estimators[spec] = open_estimator(spec, threads=1)  # one torch thread: no load-dependent kernels
             est = estimators[spec]
             got = run_episode(env, est, policy, want["seed"], EvalConfig(task, spec, episodes=3)).to_dict()
