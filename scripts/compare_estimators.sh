@@ -2,7 +2,8 @@
 # The closed-loop comparison of every estimator apeloop ships, per task, on the same held-out
 # seeds, with clean depth and with --depth-noise realistic:
 #   oracle (the ceiling), noisy oracles (5 deg; 2 cm), dummy, mean-pose (the floor), dicart and
-#   its ablations (reverse=commit, reverse=vanilla, coupling=off), ancsh and ancsh:variant=npcs,
+#   its ablations (reverse=commit, reverse=vanilla, coupling=off; hypotheses=8, as many samples as
+#   genpose's default), ancsh and ancsh:variant=npcs,
 #   genpose (DICArt's continuous twin), genpose:sampler=sde and genpose:samples=1,keep=1 (one
 #   candidate, as dicart's one hypothesis);
 # then, per task and noise setting, the paired comparisons (apeloop compare: exact McNemar of every
@@ -21,7 +22,7 @@ NOISES=${NOISES:-"none realistic"}
 WORKERS=${WORKERS:-2}
 OUT=${OUT:-runs/compare}
 ESTIMATORS=(oracle "noisy-oracle:rot_deg=5" "noisy-oracle:trans_m=0.02" dummy mean-pose dicart
-  dicart:reverse=commit dicart:reverse=vanilla dicart:coupling=off ancsh ancsh:variant=npcs
+  dicart:reverse=commit dicart:reverse=vanilla dicart:coupling=off dicart:hypotheses=8 ancsh ancsh:variant=npcs
   genpose genpose:sampler=sde genpose:samples=1,keep=1)
 mkdir -p "$OUT"
 # shellcheck disable=SC2086  # TASKS is a list
