@@ -84,8 +84,9 @@ def test_the_baselines_are_plugins_of_the_public_api() -> None:
     estimator API, categories and registries). A-NCSH shares nothing with DICArt either; the
     continuous twin shares DICArt's encoder, heads and data path by design, and nothing else."""
     allowed = {
-        "baselines.ancsh": ("harness.contract", "baselines.ancsh"),
-        "baselines.genpose": ("harness.contract", "baselines.genpose", "dicart"),
+        "baselines.ancsh": ("harness.contract", "baselines.ancsh", "baselines.common"),
+        "baselines.genpose": ("harness.contract", "baselines.genpose", "baselines.common", "dicart"),
+        "baselines.common": ("harness.contract",),
     }
     for name, targets in _project_edges().items():
         package = ".".join(name.split(".")[:2])

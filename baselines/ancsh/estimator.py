@@ -34,6 +34,7 @@ from scipy.spatial.transform import Rotation
 from baselines.ancsh.fit import Similarity, ransac_similarity, refine_with_joints
 from baselines.ancsh.network import ANCSHNet
 from baselines.ancsh.targets import HEAT_RADIUS
+from baselines.common import checkpoint_path
 from harness.contract import CATEGORIES, ArticulationEstimate, CategorySpec, Joint, Observation, Part
 from harness.contract.estimator import Estimator, EstimatorError
 
@@ -78,9 +79,7 @@ class ANCSHEstimator(Estimator):
         if spec.name not in self._nets:
             from baselines.ancsh.train import ANCSHCheckpointError, load_checkpoint
 
-            path = Path(self.checkpoint) if self.checkpoint else CHECKPOINTS / f"{spec.name}.pt"
-            if not path.is_file():
-                raise EstimatorError(f"ancsh: no checkpoint {path}; train one with apeloop train-ancsh")
+            path = checkpoint_path("ancsh", self.checkpoint, CHECKPOINTS, spec.name)
             try:
                 net, config, _ = load_checkpoint(path)
             except ANCSHCheckpointError as exc:

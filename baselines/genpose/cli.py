@@ -5,10 +5,9 @@ module is cheap."""
 from __future__ import annotations
 
 import argparse
-import json
-from pathlib import Path
 from typing import Any
 
+from baselines.common import train_and_report
 from harness.contract import CATEGORIES
 
 
@@ -29,16 +28,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         lr=args.lr,
         seed=args.seed,
     )
-    model = train(
-        config,
-        [Path(d) for d in args.data],
-        [Path(d) for d in args.val],
-        Path(args.out),
-        on_epoch=lambda row: print(json.dumps({k: round(v, 5) if isinstance(v, float) else v for k, v in row.items()})),
-    )
-    plot_curves(model.parent / "log.jsonl", model.parent / "curves.png")
-    print(f"wrote {model} and {model.parent / 'curves.png'}")
-    return 0
+    return train_and_report(train, config, args.data, args.val, args.out, plot_curves)
 
 
 def register(subparsers: Any) -> None:

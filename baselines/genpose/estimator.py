@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from baselines.common import checkpoint_path
 from baselines.genpose.edm import SAMPLERS, sample, to_pose
 from baselines.genpose.network import GenPoseNet
 from dicart.estimator import to_estimate
@@ -83,9 +84,7 @@ class GenPoseEstimator(Estimator):
         if spec.name not in self._nets:
             from baselines.genpose.train import GenPoseCheckpointError, load_checkpoint
 
-            path = Path(self.checkpoint) if self.checkpoint else CHECKPOINTS / f"{spec.name}.pt"
-            if not path.is_file():
-                raise EstimatorError(f"genpose: no checkpoint {path}; train one with apeloop train-genpose")
+            path = checkpoint_path("genpose", self.checkpoint, CHECKPOINTS, spec.name)
             try:
                 net, config, _ = load_checkpoint(path)
             except GenPoseCheckpointError as exc:
