@@ -12,9 +12,9 @@ import torch
 
 from baselines.ancsh.estimator import ANCSHEstimator
 from baselines.ancsh.train import ANCSHCheckpointError, ANCSHTrainConfig, load_checkpoint, train
-from harness.contract import ESTIMATORS, ArticulationEstimate, Goal, Observation, parse_spec
 from harness.contract.estimator import EstimatorError
-from tests.dicart.synthetic import sample, write_dataset
+from tests.dicart.synthetic import write_dataset
+from tests.plugin_checks import laptop_observation, seeded_estimate
 
 pytestmark = pytest.mark.unit
 
@@ -71,26 +71,9 @@ def test_checkpoints_are_checked_before_use(tmp_path: Path) -> None:
 
 def test_the_plugin_estimates_through_the_registry(tmp_path: Path, data: tuple[Path, Path]) -> None:
     model = train(CONFIG, [data[0]], [data[1]], tmp_path / "m", val_samples=4)
-    s = sample("laptop", np.random.default_rng(9), 256)
-    obs = Observation(
-        np.ones((4, 4), np.float32),
-        np.ones((4, 4), bool),
-        np.eye(3),
-        np.eye(4),
-        "laptop",
-        Goal("lid", 1.9),
-        s["points"],
-    )
+    obs = laptop_observation()
     for variant in ("ancsh", "npcs"):
-        name, options = parse_spec(f"ancsh:variant={variant},checkpoint={model},seed=3")
-        est = ESTIMATORS.get(name)(**options)
-        est.prepare("laptop")
-        est.reset(7)
-        first = est.estimate(obs)
-        est.reset(7)
-        again = est.estimate(obs)
-        assert isinstance(first, ArticulationEstimate) and [p.name for p in first.parts] == ["base", "lid"]
-        assert first.joints[0].type == "revolute" and first.diagnostics["variant"] == variant
-        np.testing.assert_array_equal(first.parts[1].pose, again.parts[1].pose)  # seeded: the same estimate
+        _, first = seeded_estimate(f"ancsh:variant={variant},checkpoint={model},seed=3", obs)
+        assert first.diagnostics["variant"] == variant
     with pytest.raises(EstimatorError, match="'laptop' model"):
         ANCSHEstimator(checkpoint=str(model)).prepare("drawer")

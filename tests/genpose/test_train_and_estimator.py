@@ -14,9 +14,8 @@ import torch
 from baselines.genpose.estimator import GenPoseEstimator
 from baselines.genpose.train import GenPoseCheckpointError, GenPoseTrainConfig, load_checkpoint, train
 from dicart.model import load_network
-from harness.contract import ESTIMATORS, ArticulationEstimate, Goal, Observation, parse_spec
 from harness.contract.estimator import EstimatorError
-from tests.dicart.synthetic import sample
+from tests.plugin_checks import laptop_observation, seeded_estimate
 
 pytestmark = pytest.mark.unit
 
@@ -73,27 +72,10 @@ def test_the_plugin_estimates_through_the_registry(
     tmp_path: Path, synthetic_laptop: Path, tiny_laptop_model: Path
 ) -> None:
     model = train(_config(tiny_laptop_model, epochs=1), [synthetic_laptop], [synthetic_laptop], tmp_path / "m")
-    s = sample("laptop", np.random.default_rng(9), 256)
-    obs = Observation(
-        np.ones((4, 4), np.float32),
-        np.ones((4, 4), bool),
-        np.eye(3),
-        s["extrinsics"],
-        "laptop",
-        Goal("lid", 1.9),
-        s["points"],
-    )
+    obs = laptop_observation()
     for sampler in ("ode", "sde"):
-        name, options = parse_spec(f"genpose:sampler={sampler},checkpoint={model},samples=5,steps=3,seed=3")
-        est = ESTIMATORS.get(name)(**options)
-        est.prepare("laptop")
-        est.reset(7)
-        first = est.estimate(obs)
-        est.reset(7)
-        again = est.estimate(obs)
-        assert isinstance(first, ArticulationEstimate) and [p.name for p in first.parts] == ["base", "lid"]
-        assert first.joints[0].type == "revolute" and first.diagnostics["kept"] == 3
-        np.testing.assert_array_equal(first.parts[1].pose, again.parts[1].pose)  # seeded: the same estimate
+        est, first = seeded_estimate(f"genpose:sampler={sampler},checkpoint={model},samples=5,steps=3,seed=3", obs)
+        assert first.diagnostics["kept"] == 3
         est.reset(8)
         assert not np.array_equal(est.estimate(obs).parts[0].pose, first.parts[0].pose)  # another episode draws anew
     with pytest.raises(EstimatorError, match="'laptop' model"):
