@@ -120,7 +120,7 @@ class GenPoseEstimator(Estimator):
         centroid = pts.mean(axis=0)
         x = torch.tensor(pts - centroid, dtype=torch.float32)[None]
         normals = point_normals(torch.tensor(pts, dtype=torch.float32)[None]) if dc.normals else None
-        memory, g, kin_t = net.condition(x, normals)
+        memory, g = net.condition(x, normals)
         h = self.samples
         poses = sample(
             net.sampling_denoiser(memory, g),  # net.denoise, the point memory's projections computed once
@@ -131,7 +131,7 @@ class GenPoseEstimator(Estimator):
         )
         rot, trans = to_pose(poses.double().numpy())  # (H, P, 3, 3), (H, P, 3)
         chosen = consensus(rot[:, 0], self.keep)
-        kin = {k: v.numpy().astype(np.float64) for k, v in kin_t.items()}  # (1, J, ...): one cloud
+        kin = {k: v.numpy().astype(np.float64) for k, v in net.dicart.kinematics(g).items()}  # (1, J, ...): one cloud
         parts, joints = to_estimate(spec, rot[chosen], trans[chosen], kin, centroid, dc.axis_frame, self.coupling)
         back = make_pose(frame.T, np.zeros(3))  # model -> camera frame
         return ArticulationEstimate(

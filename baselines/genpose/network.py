@@ -74,12 +74,11 @@ class GenPoseNet(nn.Module):
         return [p for p in self.parameters() if p.requires_grad]
 
     @torch.no_grad()
-    def condition(
-        self, points: torch.Tensor, normals: torch.Tensor | None
-    ) -> tuple[torch.Tensor, torch.Tensor, dict[str, torch.Tensor]]:
-        """DICArt's point memory (B, M, width), global feature (B, 2C) and kinematic heads of centred points (B, N, 3)."""
+    def condition(self, points: torch.Tensor, normals: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+        """DICArt's point memory (B, M, width) and global feature (B, 2C) of centred points (B, N, 3)
+        (its kinematic heads read the latter: ``self.dicart.kinematics(g)``)."""
         f, g = self.dicart.features(points, normals)
-        return self.dicart.memory(f), g, self.dicart.kinematics(g)
+        return self.dicart.memory(f), g
 
     def _tokens(self, x: torch.Tensor, sigma: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
         """The decoder's input tokens (B, P, W): embedded preconditioned poses plus conditioning."""

@@ -90,8 +90,8 @@ def save_checkpoint(
     tmp.replace(path)
 
 
-def load_checkpoint(path: Path | str) -> tuple[GenPoseNet, GenPoseTrainConfig, dict[str, Any]]:
-    """The network (eval mode), its training configuration and the raw checkpoint; no code runs.
+def read_checkpoint(path: Path | str) -> tuple[GenPoseTrainConfig, dict[str, Any]]:
+    """A checkpoint's training configuration and raw contents, without building its network; no code runs.
 
     Raises:
         GenPoseCheckpointError: not a readable checkpoint of the twin.
@@ -103,7 +103,19 @@ def load_checkpoint(path: Path | str) -> tuple[GenPoseNet, GenPoseTrainConfig, d
     if not isinstance(raw, dict) or raw.get("format") != FORMAT:
         raise GenPoseCheckpointError(f"{path}: not a checkpoint of the continuous twin (format {FORMAT!r})")
     try:
-        config = GenPoseTrainConfig(**json.loads(raw["config"]))
+        return GenPoseTrainConfig(**json.loads(raw["config"])), raw
+    except Exception as exc:
+        raise GenPoseCheckpointError(f"{path}: its configuration does not fit ({exc})") from exc
+
+
+def load_checkpoint(path: Path | str) -> tuple[GenPoseNet, GenPoseTrainConfig, dict[str, Any]]:
+    """The network (eval mode), its training configuration and the raw checkpoint; no code runs.
+
+    Raises:
+        GenPoseCheckpointError: not a readable checkpoint of the twin.
+    """
+    config, raw = read_checkpoint(path)
+    try:
         about = json.loads(raw["dicart"])
         dicart_train = TrainConfig.from_dict(about["train"])
         dicart = DICArtNet(NetConfig.from_dict(about["net"]), dicart_train.steps)
@@ -126,7 +138,7 @@ def validate(net: GenPoseNet, val: dict[str, torch.Tensor], config: GenPoseTrain
     one ODE sample per validation sample (fixed seed)."""
     net.eval()
     n = min(config.val_samples, len(val["points"]))
-    memory, g, _ = net.condition(val["points"][:n], val["normals"][:n] if "normals" in val else None)
+    memory, g = net.condition(val["points"][:n], val["normals"][:n] if "normals" in val else None)
     x = sample(
         lambda x, s: net.denoise(x, s, memory, g),
         (n, net.n_parts),
@@ -193,10 +205,10 @@ def train(
     opt = torch.optim.Adam(net.trainable(), lr=config.lr)
     start, last = 0, out / "last.pt"
     if last.exists():
-        saved, saved_config, raw = load_checkpoint(last)
+        saved_config, raw = read_checkpoint(last)
         if saved_config != config or json.loads(raw["dicart"])["sha256"] != about["sha256"]:
             raise GenPoseCheckpointError(f"{last} was trained with {saved_config}; this run asks for {config}")
-        net.load_state_dict(saved.state_dict())
+        net.load_state_dict(raw["state_dict"])
         opt.load_state_dict(raw["optimizer"])
         start = int(raw["epoch"])
     n = len(data.train["points"])
@@ -219,7 +231,7 @@ def train(
             b = {key: v[order[s * config.batch : (s + 1) * config.batch]] for key, v in data.train.items()}
             if dcfg.aug_deg > 0:
                 b = augment(b, tok, dcfg.aug_deg, aug_rng)
-            memory, g, _ = net.condition(b["points"], b.get("normals"))
+            memory, g = net.condition(b["points"], b.get("normals"))
             x0 = pose_vector(b["rot"], b["trans"]).float().repeat(k, 1, 1)
             sigma = sample_sigma(len(x0), gen)
             x = x0 + sigma[:, None, None] * torch.randn(x0.shape, generator=gen)

@@ -94,7 +94,7 @@ def test_the_sampling_denoiser_is_the_network_s(
     gen = torch.Generator().manual_seed(0)
     points = torch.randn(1, 64, 3, generator=gen) * 0.1
     normals = torch.nn.functional.normalize(torch.randn(1, 64, 3, generator=gen), dim=-1)
-    memory, g, _ = net.condition(points, normals)
+    memory, g = net.condition(points, normals)
     x = torch.randn(5, net.n_parts, 9, generator=gen)
     sigma = torch.tensor([3.0, 1.0, 0.3, 0.05, 0.002])
     with torch.no_grad():
