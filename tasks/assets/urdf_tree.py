@@ -270,12 +270,7 @@ class UrdfTree:
         if axis is None:
             axis = ET.SubElement(elem, "axis")
         axis.set("xyz", " ".join(f"{v:.17g}" for v in -joint.axis))
-        limit = elem.find("limit")
-        if limit is None:
-            limit = ET.SubElement(elem, "limit")
-        limit.set("lower", f"{-joint.limits[1]:.17g}")
-        limit.set("upper", f"{-joint.limits[0]:.17g}")
-        self._read_joints()
+        self._write_limits(elem, -joint.limits[1], -joint.limits[0])
 
     def set_limits(self, name: str, lower: float, upper: float) -> None:
         """Give joint ``name`` the range [``lower``, ``upper``]; a continuous one becomes revolute.
@@ -291,6 +286,10 @@ class UrdfTree:
         elem = self._elems[name]
         if joint.type == "continuous":
             elem.set("type", "revolute")
+        self._write_limits(elem, lower, upper)
+
+    def _write_limits(self, elem: ET.Element, lower: float, upper: float) -> None:
+        """Set a joint element's ``<limit>`` (made if absent) and reread the joints."""
         limit = elem.find("limit")
         if limit is None:
             limit = ET.SubElement(elem, "limit")
