@@ -29,32 +29,24 @@ def handle_ids(d: Path) -> dict[int, set[str]]:
             ids = {int(p["id"]) for e in entries for p in e.get("parts", []) if p.get("name") == "handle"}
         except (json.JSONDecodeError, TypeError, KeyError, ValueError, AttributeError) as exc:
             raise UrdfError(f"{path}: not a PartNet-Mobility part list: {exc}") from exc
-    tree: list[Any] = []
-    if result.is_file():
-        try:
-            tree = json.loads(result.read_text())
-
-            def named(node: Any) -> None:
-                if node.get("name") == "handle" and isinstance(node.get("id"), int):
-                    ids.add(node["id"])
-                for child in node.get("children", []):
-                    named(child)
-
-            for node in tree:
-                named(node)
-        except (json.JSONDecodeError, TypeError, AttributeError) as exc:
-            raise UrdfError(f"{result}: not a PartNet part tree: {exc}") from exc
     meshes: dict[int, set[str]] = {i: set() for i in ids}
 
     def walk(node: Any, owner: int | None) -> None:
-        owner = node.get("id") if node.get("id") in ids else owner
+        pid = node.get("id")
+        if node.get("name") == "handle" and isinstance(pid, int):
+            meshes.setdefault(pid, set())
+        owner = pid if pid in meshes else owner
         if owner is not None:
             meshes[owner].update(f"textured_objs/{o}.obj" for o in node.get("objs", []))
         for child in node.get("children", []):
             walk(child, owner)
 
-    for node in tree:
-        walk(node, None)
+    if result.is_file():
+        try:
+            for node in json.loads(result.read_text()):
+                walk(node, None)
+        except (json.JSONDecodeError, TypeError, AttributeError) as exc:
+            raise UrdfError(f"{result}: not a PartNet part tree: {exc}") from exc
     return meshes
 
 
