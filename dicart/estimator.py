@@ -35,6 +35,7 @@ from dicart.model import (
 from dicart.model.fast_denoise import CachedDenoiser
 from dicart.model.kinematics import HEAD_KEYS
 from harness.contract import CATEGORIES, ArticulationEstimate, CategorySpec, Estimator, Joint, Observation, Part
+from harness.contract.estimator import check_flag
 from harness.contract.geometry import chordal_mean, make_pose
 
 CHECKPOINT_DIR = Path(__file__).parent / "checkpoints"
@@ -134,6 +135,8 @@ class DICArtEstimator(Estimator):
         tau: ``flow``: scale of the Gumbel noise on the routing confidences (0: deterministic).
         coupling: ``on`` (children from parent pose + joint) or ``off`` (independent parts).
         seed: Mixed with the episode seed.
+        upright: Level the estimate (the root's z onto the world's up, from the camera's
+            extrinsics; positions kept): the objects stand on the table. ``false``: the raw estimate.
 
     Raises:
         DICArtEstimatorError: an option out of range (here), or an unusable checkpoint, an
@@ -149,6 +152,7 @@ class DICArtEstimator(Estimator):
         tau: float = 1.0,
         coupling: str = "on",
         seed: int = 0,
+        upright: bool = True,
     ) -> None:
         if reverse not in REVERSE_PROCESSES:
             raise DICArtEstimatorError(f"dicart: reverse must be one of {REVERSE_PROCESSES}, got {reverse!r}")
@@ -162,6 +166,7 @@ class DICArtEstimator(Estimator):
             raise DICArtEstimatorError(f"dicart: hypotheses must be <= {MAX_HYPOTHESES}, got {hypotheses}")
         self.checkpoint, self.steps, self.hypotheses = checkpoint, int(steps), int(hypotheses)
         self.reverse, self.tau, self.coupling, self.seed = reverse, float(tau), coupling, int(seed)
+        self.upright = check_flag("dicart", "upright", upright)
         paths = [Path(checkpoint)] if checkpoint else sorted(CHECKPOINT_DIR.glob("*.pt"))
         # provenance: which weights produced a run's estimates
         self.checkpoint_sha256 = ",".join(f"{p.name}={_sha256(p)[:16]}" for p in paths if p.is_file())
@@ -247,9 +252,11 @@ class DICArtEstimator(Estimator):
             meta["presence"] = [round(float(q), 4) for q in p_child]
         parts, joints = to_estimate(spec, rot, trans, kin, centroid, net.config.axis_frame, self.coupling)
         back = make_pose(frame.T, np.zeros(3))  # model -> camera frame
-        return ArticulationEstimate(
+        est = ArticulationEstimate(
             obs.category,
             tuple(p.transformed(back) for p in parts),
             tuple(j.transformed(back) for j in joints),
-            {"latency_s": time.perf_counter() - t0, **meta},
+            meta,
         )
+        est = est.leveled(obs.up) if self.upright else est
+        return dataclasses.replace(est, diagnostics={"latency_s": time.perf_counter() - t0, **est.diagnostics})

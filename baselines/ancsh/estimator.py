@@ -24,6 +24,7 @@ the default is ``baselines/ancsh/checkpoints/<category>.pt``.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
@@ -36,7 +37,7 @@ from baselines.ancsh.network import ANCSHNet
 from baselines.ancsh.targets import HEAT_RADIUS
 from baselines.common import checkpoint_path
 from harness.contract import CATEGORIES, ArticulationEstimate, CategorySpec, Joint, Observation, Part
-from harness.contract.estimator import Estimator, EstimatorError
+from harness.contract.estimator import Estimator, EstimatorError, check_flag
 
 CHECKPOINTS = Path(__file__).parent / "checkpoints"
 VARIANTS = ("ancsh", "npcs")
@@ -56,6 +57,8 @@ class ANCSHEstimator(Estimator):
         seed: RANSAC's seed, mixed with the episode's.
         iterations: RANSAC hypotheses per fit.
         threshold: RANSAC inlier distance, metres.
+        upright: Level the estimate (the root's z onto the world's up, from the camera's
+            extrinsics; positions kept): the objects stand on the table. ``false``: the raw estimate.
     """
 
     def __init__(
@@ -65,6 +68,7 @@ class ANCSHEstimator(Estimator):
         seed: int = 0,
         iterations: int = 200,
         threshold: float = 0.01,
+        upright: bool = True,
     ) -> None:
         if variant not in VARIANTS:
             raise EstimatorError(f"ancsh: variant must be one of {VARIANTS}, got {variant!r}")
@@ -72,6 +76,7 @@ class ANCSHEstimator(Estimator):
             raise EstimatorError("ancsh: iterations must be >= 1 and threshold > 0")
         self.variant, self.checkpoint, self.seed = variant, checkpoint, int(seed)
         self.iterations, self.threshold = int(iterations), float(threshold)
+        self.upright = check_flag("ancsh", "upright", upright)
         self._nets: dict[str, ANCSHNet] = {}
         self._rng = np.random.default_rng(self.seed)
 
@@ -142,12 +147,10 @@ class ANCSHEstimator(Estimator):
             Joint(names[0], child, spec.joint_type, axes[j], pivots[j], float(states[j]), np.array(spec.joint_limits))
             for j, child in enumerate(names[1:])
         )
-        diagnostics = {
-            "latency_s": time.perf_counter() - t0,
-            "variant": self.variant,
-            "points": [int((labels == p).sum()) for p in range(n_parts)],
-        }
-        return ArticulationEstimate(obs.category, tuple(estimate_parts), joints, diagnostics)
+        diagnostics = {"variant": self.variant, "points": [int((labels == p).sum()) for p in range(n_parts)]}
+        est = ArticulationEstimate(obs.category, tuple(estimate_parts), joints, diagnostics)
+        est = est.leveled(obs.up) if self.upright else est
+        return dataclasses.replace(est, diagnostics={"latency_s": time.perf_counter() - t0, **est.diagnostics})
 
     def _joints(
         self,

@@ -14,6 +14,7 @@ Checkpoints: ``apeloop train-genpose``; the default is ``baselines/genpose/check
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
@@ -27,7 +28,7 @@ from dicart.estimator import to_estimate
 from dicart.frames import model_rotation
 from dicart.model import point_normals
 from harness.contract import CATEGORIES, ArticulationEstimate, CategorySpec, Observation
-from harness.contract.estimator import Estimator, EstimatorError
+from harness.contract.estimator import Estimator, EstimatorError, check_flag
 from harness.contract.geometry import make_pose
 
 CHECKPOINTS = Path(__file__).parent / "checkpoints"
@@ -55,6 +56,8 @@ class GenPoseEstimator(Estimator):
         keep: Share of the candidates aggregated (those that agree most).
         coupling: ``on`` (children from the parent pose and the joints) or ``off`` (every part's own sample).
         seed: Mixed with the episode seed.
+        upright: Level the estimate (the root's z onto the world's up, from the camera's
+            extrinsics; positions kept): the objects stand on the table. ``false``: the raw estimate.
     """
 
     def __init__(
@@ -66,6 +69,7 @@ class GenPoseEstimator(Estimator):
         keep: float = 0.6,
         coupling: str = "on",
         seed: int = 0,
+        upright: bool = True,
     ) -> None:
         if sampler not in SAMPLERS:
             raise EstimatorError(f"genpose: sampler must be one of {SAMPLERS}, got {sampler!r}")
@@ -77,6 +81,7 @@ class GenPoseEstimator(Estimator):
             raise EstimatorError(f"genpose: coupling must be 'on' or 'off', got {coupling!r}")
         self.checkpoint, self.samples, self.steps = checkpoint, int(samples), int(steps)
         self.sampler, self.keep, self.coupling, self.seed = sampler, float(keep), coupling, int(seed)
+        self.upright = check_flag("genpose", "upright", upright)
         self._nets: dict[str, GenPoseNet] = {}
         self._gen = torch.Generator().manual_seed(self.seed)
 
@@ -134,9 +139,11 @@ class GenPoseEstimator(Estimator):
         kin = {k: v.numpy().astype(np.float64) for k, v in net.dicart.kinematics(g).items()}  # (1, J, ...): one cloud
         parts, joints = to_estimate(spec, rot[chosen], trans[chosen], kin, centroid, dc.axis_frame, self.coupling)
         back = make_pose(frame.T, np.zeros(3))  # model -> camera frame
-        return ArticulationEstimate(
+        est = ArticulationEstimate(
             obs.category,
             tuple(p.transformed(back) for p in parts),
             tuple(j.transformed(back) for j in joints),
-            {"latency_s": time.perf_counter() - t0, "samples": h, "kept": len(chosen)},
+            {"samples": h, "kept": len(chosen)},
         )
+        est = est.leveled(obs.up) if self.upright else est
+        return dataclasses.replace(est, diagnostics={"latency_s": time.perf_counter() - t0, **est.diagnostics})

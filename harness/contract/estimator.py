@@ -22,6 +22,14 @@ class EstimatorError(ApeloopError, RuntimeError):
     """An estimator was misconfigured or failed on an input."""
 
 
+def check_flag(owner: str, name: str, value: object) -> bool:
+    """An on/off option from a spec string (``true`` or ``false``, any case); a clear
+    :class:`EstimatorError` for anything else (``upright=1``, ``upright=yes``)."""
+    if not isinstance(value, bool):
+        raise EstimatorError(f"{owner}: {name} must be true or false, got {value!r}")
+    return value
+
+
 class Estimator(abc.ABC):
     """Base class of every estimator.
 

@@ -132,3 +132,17 @@ def chordal_mean(rotations: np.ndarray) -> FloatArray:
     u, _, vt = np.linalg.svd(np.asarray(rotations, dtype=np.float64).sum(axis=0))
     d = np.sign(np.linalg.det(u @ vt))
     return np.asarray(u @ np.diag([1.0, 1.0, d]) @ vt)
+
+
+def aligning_rotation(a: ArrayLike, b: ArrayLike) -> FloatArray:
+    """The smallest rotation (3, 3) that turns the direction ``a`` onto the direction ``b``
+    (about their common normal; half a turn about a normal of ``a`` when they are opposite)."""
+    u = np.asarray(a, dtype=np.float64) / np.linalg.norm(a)
+    v = np.asarray(b, dtype=np.float64) / np.linalg.norm(b)
+    n = np.cross(u, v)
+    s, c = float(np.linalg.norm(n)), float(np.clip(u @ v, -1.0, 1.0))
+    if s < 1e-12:
+        if c > 0:
+            return np.eye(3)
+        n = np.cross(u, [1.0, 0.0, 0.0] if abs(u[0]) < 0.9 else [0.0, 1.0, 0.0])
+    return axis_angle_matrix(n, float(np.arctan2(s, c)))

@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from harness.contract.errors import ContractError
-from harness.contract.geometry import backproject, invert_pose, is_rotation, transform_points
+from harness.contract.geometry import aligning_rotation, backproject, invert_pose, is_rotation, transform_points
 
 JointType = Literal["revolute", "prismatic"]
 JOINT_TYPES: tuple[str, ...] = ("revolute", "prismatic")
@@ -134,6 +134,13 @@ class Joint:
         return dataclasses.replace(self, axis=r @ self.axis, pivot=r @ self.pivot + np.asarray(t)[:3, 3])
 
 
+def _turned(pose: NDArray[np.float64], rotation: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``pose`` with its orientation left-multiplied by ``rotation``, its position kept."""
+    out = np.array(pose, dtype=np.float64)
+    out[:3, :3] = rotation @ out[:3, :3]
+    return out
+
+
 @dataclasses.dataclass(frozen=True)
 class ArticulationEstimate:
     """An articulated object's parts and joints (estimate or ground truth).
@@ -193,6 +200,18 @@ class ArticulationEstimate:
             tuple(j.transformed(t) for j in self.joints),
             dict(self.diagnostics),
         )
+
+    def leveled(self, up: NDArray[np.float64]) -> ArticulationEstimate:
+        """This articulation turned upright: every orientation (parts and joint axes) rotated by
+        the smallest rotation that brings the root's canonical z axis onto ``up`` (a direction in
+        this estimate's frame), every position and pivot kept. The support prior of objects that
+        stand on a table (every category's root has z up, ``docs/design.md``); the correction,
+        degrees, is added to the diagnostics as ``leveled_deg``."""
+        c = aligning_rotation(self.parts[0].pose[:3, 2], up)
+        parts = tuple(Part(p.name, _turned(p.pose, c), p.extents) for p in self.parts)
+        joints = tuple(dataclasses.replace(j, axis=c @ j.axis) for j in self.joints)
+        degrees = float(np.degrees(np.arccos(np.clip((np.trace(c) - 1.0) / 2.0, -1.0, 1.0))))
+        return ArticulationEstimate(self.category, parts, joints, {**self.diagnostics, "leveled_deg": degrees})
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able dict; :meth:`from_dict` inverts it exactly."""
@@ -281,6 +300,12 @@ class Observation:
         pts = np.asarray(self.points)
         if pts.ndim != 2 or pts.shape[1] != 3:
             raise ContractError(f"points must be (N, 3), got {pts.shape}")
+
+    @property
+    def up(self) -> NDArray[np.float64]:
+        """(3,) the world's up (against gravity) in the camera frame: what a calibrated camera
+        tells a robot, not ground truth about the object."""
+        return np.asarray(self.extrinsics, dtype=np.float64)[:3, 2].copy()
 
     @property
     def camera_to_world(self) -> NDArray[np.float64]:

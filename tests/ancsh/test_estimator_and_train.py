@@ -14,7 +14,7 @@ from baselines.ancsh.estimator import ANCSHEstimator
 from baselines.ancsh.train import ANCSHCheckpointError, ANCSHTrainConfig, load_checkpoint, train
 from harness.contract.estimator import EstimatorError
 from tests.dicart.synthetic import write_dataset
-from tests.plugin_checks import laptop_observation, seeded_estimate
+from tests.plugin_checks import check_upright, laptop_observation, seeded_estimate
 
 pytestmark = pytest.mark.unit
 
@@ -75,5 +75,6 @@ def test_the_plugin_estimates_through_the_registry(tmp_path: Path, data: tuple[P
     for variant in ("ancsh", "npcs"):
         _, first = seeded_estimate(f"ancsh:variant={variant},checkpoint={model},seed=3", obs)
         assert first.diagnostics["variant"] == variant
+    check_upright(f"ancsh:checkpoint={model},seed=3", obs)
     with pytest.raises(EstimatorError, match="'laptop' model"):
         ANCSHEstimator(checkpoint=str(model)).prepare("drawer")

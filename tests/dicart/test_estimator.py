@@ -228,3 +228,9 @@ def test_the_estimator_imports_neither_the_trainer_nor_the_data_generator() -> N
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     loaded = set(json.loads(out))
     assert not loaded & {"dicart.trainer", "dicart.data", "dicart.bench", "dicart.cli"}, loaded
+
+
+def test_the_estimate_is_leveled_unless_asked_not_to(tiny_laptop_model: Path) -> None:
+    from tests.plugin_checks import check_upright, laptop_observation
+
+    check_upright(f"dicart:checkpoint={tiny_laptop_model},steps=5", laptop_observation())

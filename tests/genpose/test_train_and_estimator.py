@@ -15,7 +15,7 @@ from baselines.genpose.estimator import GenPoseEstimator
 from baselines.genpose.train import GenPoseCheckpointError, GenPoseTrainConfig, load_checkpoint, train
 from dicart.model import load_network
 from harness.contract.estimator import EstimatorError
-from tests.plugin_checks import laptop_observation, seeded_estimate
+from tests.plugin_checks import check_upright, laptop_observation, seeded_estimate
 
 pytestmark = pytest.mark.unit
 
@@ -78,6 +78,7 @@ def test_the_plugin_estimates_through_the_registry(
         assert first.diagnostics["kept"] == 3
         est.reset(8)
         assert not np.array_equal(est.estimate(obs).parts[0].pose, first.parts[0].pose)  # another episode draws anew
+    check_upright(f"genpose:checkpoint={model},samples=5,steps=3,seed=3", obs)
     with pytest.raises(EstimatorError, match="'laptop' model"):
         GenPoseEstimator(checkpoint=str(model)).prepare("drawer")
     empty = dataclasses.replace(obs, points=np.zeros((0, 3)))

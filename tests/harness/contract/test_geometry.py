@@ -9,6 +9,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from harness.contract.geometry import (
+    aligning_rotation,
     axis_angle_matrix,
     invert_pose,
     is_rotation,
@@ -130,3 +131,23 @@ def test_is_rotation() -> None:
     assert not is_rotation(np.full((3, 3), np.nan))
     assert is_rotation(_rz(0.2) * (1 + 1e-5)) and not is_rotation(_rz(0.2) * (1 + 1e-3))
     assert is_rotation(_rz(0.2) * (1 + 1e-3), tol=1e-2)
+
+
+@pytest.mark.parametrize(
+    ("a", "b"),
+    [
+        ([0, 0, 1], [0.1, -0.2, 0.97]),
+        ([1, 0, 0], [0, 1, 0]),
+        ([0, 0, 1], [0, 0, 1]),
+        ([0, 0, 1], [0, 0, -3]),
+        ([1, 0, 0], [-1, 0, 0]),
+    ],
+)
+def test_aligning_rotation_is_the_smallest_turn(a: list[float], b: list[float]) -> None:
+    r = aligning_rotation(a, b)
+    ua, ub = np.asarray(a, float) / np.linalg.norm(a), np.asarray(b, float) / np.linalg.norm(b)
+    assert is_rotation(r)
+    np.testing.assert_allclose(r @ ua, ub, atol=1e-12)
+    # its angle is the angle between the directions (no extra turn about either)
+    angle = np.arccos(np.clip((np.trace(r) - 1) / 2, -1, 1))
+    assert angle == pytest.approx(np.arccos(np.clip(ua @ ub, -1, 1)), abs=1e-9)

@@ -241,3 +241,57 @@ def test_world_points_back_project_every_masked_pixel_by_hand() -> None:
     cam = np.array([[1.5, -0.25, 2.0], [-0.75, 0.125, 1.0]])  # row-major order
     want = cam @ camera_in_world[:3, :3].T + camera_in_world[:3, 3]
     np.testing.assert_allclose(obs.world_points(), want, atol=1e-12)
+
+
+def test_leveled_turns_the_root_upright_and_keeps_positions() -> None:
+    # a laptop tilted 7 deg about a horizontal axis, yawed 0.6 rad, lid open 1 rad about the hinge
+    yaw = Rotation.from_euler("z", 0.6).as_matrix()
+    tilt = Rotation.from_rotvec(np.radians(7.0) * np.array([0.6, 0.8, 0.0])).as_matrix()
+    hinge = Rotation.from_rotvec([0.0, -1.0, 0.0]).as_matrix()
+    base, lid = tilt @ yaw, tilt @ yaw @ hinge
+    est = ArticulationEstimate(
+        "laptop",
+        (
+            Part("base", make_pose(base, [0.1, 0.2, 0.3]), [0.1, 0.15, 0.01]),
+            Part("lid", make_pose(lid, [0.0, 0.2, 0.4]), [0.1, 0.15, 0.004]),
+        ),
+        (Joint("base", "lid", "revolute", tilt @ yaw @ [0.0, -1.0, 0.0], [0.05, 0.2, 0.31], 1.0, [0.0, 2.3]),),
+        {"latency_s": 0.01},
+    )
+    up = np.array([0.0, 0.0, 1.0])
+    level = est.leveled(up)
+    # independent: the untilted poses, built without the tilt
+    np.testing.assert_allclose(level.parts[0].pose[:3, :3], yaw, atol=1e-12)
+    np.testing.assert_allclose(level.parts[1].pose[:3, :3], yaw @ hinge, atol=1e-12)
+    np.testing.assert_allclose(level.joints[0].axis, yaw @ [0.0, -1.0, 0.0], atol=1e-12)
+    for a, b in zip(level.parts, est.parts, strict=True):  # positions, extents and pivots stay
+        np.testing.assert_array_equal(a.pose[:3, 3], b.pose[:3, 3])
+        np.testing.assert_array_equal(a.extents, b.extents)
+    np.testing.assert_array_equal(level.joints[0].pivot, est.joints[0].pivot)
+    assert level.joints[0].state == 1.0
+    assert level.diagnostics["leveled_deg"] == pytest.approx(7.0, abs=1e-9)
+    assert level.diagnostics["latency_s"] == 0.01
+    # in any frame: the camera's up, and an upright estimate is left as it is
+    cam = Rotation.from_euler("xyz", [2.0, 0.3, -1.0]).as_matrix()
+    in_cam = est.transformed(make_pose(cam, [0.0, 0.0, 1.0])).leveled(cam @ up)
+    np.testing.assert_allclose(in_cam.parts[0].pose[:3, :3], cam @ yaw, atol=1e-12)
+    again = level.leveled(up)
+    np.testing.assert_allclose(again.parts[1].pose, level.parts[1].pose, atol=1e-12)
+    assert again.diagnostics["leveled_deg"] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_leveled_rights_an_upside_down_root() -> None:
+    flipped = Rotation.from_euler("x", np.pi).as_matrix()
+    est = ArticulationEstimate("drawer", (Part("body", make_pose(flipped), [0.2, 0.3, 0.3]),), ())
+    level = est.leveled(np.array([0.0, 0.0, 2.0]))  # any length
+    np.testing.assert_allclose(level.parts[0].pose[:3, 2], [0.0, 0.0, 1.0], atol=1e-12)
+    assert level.diagnostics["leveled_deg"] == pytest.approx(180.0)
+
+
+def test_up_is_the_world_z_in_the_camera_frame() -> None:
+    world_to_cam = make_pose(Rotation.from_euler("xyz", [0.3, -1.0, 2.0]).as_matrix(), [0.2, 0.1, 1.5])
+    obs = _observation(extrinsics=world_to_cam)
+    # two camera-frame points, one above the other in the world
+    low = world_to_cam @ [0.4, 0.1, 0.2, 1.0]
+    high = world_to_cam @ [0.4, 0.1, 0.7, 1.0]
+    np.testing.assert_allclose(obs.up, (high - low)[:3] / 0.5, atol=1e-12)
