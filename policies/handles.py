@@ -7,7 +7,10 @@ points that stand proud of the drawer's front panel. Steps, in the estimated par
 
 1. **Window**: points within ``e_y + margin`` and ``e_z + margin`` of the box's centre across
    the face and from ``depth_behind`` behind to ``depth_ahead`` ahead of its front face (the
-   margins absorb the estimate's error).
+   margins absorb the estimate's error). Where that window holds no handle, it is searched
+   once more reaching ``depth_behind_retry`` behind: a closed drawer's depth is hidden, and a
+   model that has not seen the object's shape may put its front face 10-15 cm ahead of the
+   real one (a deep window from the start would let a recessed carcass frame pass for the panel).
 2. **Panel**: the plane that most window points lie on (within ``plane_tol``; seeded RANSAC,
    then a least-squares refit) among planes facing within ``max_tilt_deg`` of the box's x is
    the front panel (the panel covers far more pixels than a handle, and it is found in the
@@ -15,10 +18,13 @@ points that stand proud of the drawer's front panel. Steps, in the estimated par
 3. **Handle**: points from ``min_standoff`` to ``max_standoff`` in front of the panel, grouped
    into connected clusters on a ``cell`` grid across the face; among the clusters of at least
    ``min_points`` whose middle lies within the estimated face, the one nearest the face's
-   centre is the handle.
+   centre is the handle. A bar standing upright (more than ``max_upright`` times as tall as it
+   is wide) is a door's, not a drawer's: a drawer's handle runs across the drawer or is a knob.
 
 The grasp point is the handle cluster's middle across the face (the mid-range of its y, the
-median of its z) at its front (the 95th percentile of x), in the world frame. No handle (a flush
+median of its z) at its front (the 95th percentile of x of its points within ``grasp_band``
+of that middle: over a long bar a few degrees of yaw in the estimate move the front by
+centimetres), in the world frame. No handle (a flush
 front, a handle out of view, no points) is said as such, and the policy then grasps the box's
 front face as before.
 """
@@ -39,6 +45,7 @@ class HandleSearch:
 
     margin: float = 0.03
     depth_behind: float = 0.10
+    depth_behind_retry: float = 0.25
     depth_ahead: float = 0.06
     plane_tol: float = 0.004
     max_tilt_deg: float = 30.0
@@ -47,6 +54,8 @@ class HandleSearch:
     max_standoff: float = 0.08
     cell: float = 0.01
     min_points: int = 8
+    max_upright: float = 2.0
+    grasp_band: float = 0.02
 
 
 @dataclasses.dataclass(frozen=True)
@@ -113,10 +122,23 @@ def find_handle(
         return None
     q = transform_points(invert_pose(part_pose), points_world)
     e = np.asarray(extents, dtype=np.float64)
+    for behind in (s.depth_behind, s.depth_behind_retry):
+        seen = _sighting(q, e, s, behind)
+        if seen is not None:
+            local, n, panel, size = seen
+            return HandleSighting(transform_points(part_pose, local[None])[0], n, panel, size)
+    return None
+
+
+def _sighting(
+    q: FloatArray, e: FloatArray, s: HandleSearch, behind: float
+) -> tuple[FloatArray, int, float, FloatArray] | None:
+    """(grasp point, handle points, panel x, handle size) in the part's frame, from the points
+    ``q`` of that frame within a window reaching ``behind`` behind the face; None if none."""
     window = q[
         (np.abs(q[:, 1]) <= e[1] + s.margin)
         & (np.abs(q[:, 2]) <= e[2] + s.margin)
-        & (q[:, 0] >= e[0] - s.depth_behind)
+        & (q[:, 0] >= e[0] - behind)
         & (q[:, 0] <= e[0] + s.depth_ahead)
     ]
     if len(window) < s.min_points:
@@ -131,12 +153,17 @@ def find_handle(
     groups = [g for g in _clusters(proud[:, 1:], s.cell) if len(g) >= s.min_points] if len(proud) else []
     # a handle lies on its drawer's front: a cluster centred beyond the estimated face is another's
     groups = [g for g in groups if np.all(np.abs(np.median(proud[g, 1:], axis=0)) <= e[1:])]
+    # a bar standing upright is a door's handle (a drawer's runs across it, or is a knob)
+    groups = [g for g in groups if np.ptp(proud[g, 2]) <= s.max_upright * max(np.ptp(proud[g, 1]), s.cell)]
     if not groups:
         return None
     best = min(groups, key=lambda g: float(np.linalg.norm(np.median(proud[g, 1:], axis=0))))
     h = proud[best]
     y_lo, y_hi = np.percentile(h[:, 1], [5, 95])
     z_lo, z_hi = np.percentile(h[:, 2], [5, 95])
-    local = np.array([np.percentile(h[:, 0], 95), (y_lo + y_hi) / 2, np.median(h[:, 2])])
-    grasp = transform_points(part_pose, local[None])[0]
-    return HandleSighting(grasp, len(h), panel, np.array([y_hi - y_lo, z_hi - z_lo]))
+    y_mid = (y_lo + y_hi) / 2
+    # the handle's front where it is grasped: over a long bar a few degrees of yaw move the front
+    near = h[np.abs(h[:, 1] - y_mid) <= s.grasp_band]
+    near = near if len(near) >= 3 else h
+    local = np.array([np.percentile(near[:, 0], 95), y_mid, np.median(near[:, 2])])
+    return local, len(h), panel, np.array([y_hi - y_lo, z_hi - z_lo])

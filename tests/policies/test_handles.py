@@ -76,3 +76,37 @@ def test_a_flush_front_or_no_points_has_no_handle() -> None:
     # a few stray points in front of the panel are noise, not a handle
     stray = np.concatenate([_front(handle=False), [[PANEL_X + 0.03, 0.0, 0.0]] * (HandleSearch().min_points - 1)])
     assert find_handle(_world(stray), POSE, E) is None
+
+
+def test_an_upright_bar_beside_the_drawer_is_a_door_s_not_the_drawer_s() -> None:
+    # a door's vertical 16 cm bar inside the estimated face, nearer its centre than the drawer's own bar
+    door = _grid((0.02, 0.034), (-0.08, 0.08), PANEL_X + 0.035, 0.003)
+    cloud = np.concatenate([_front(handle_y=-0.15), door])
+    seen = find_handle(_world(cloud), POSE, E)
+    assert seen is not None
+    np.testing.assert_allclose(seen.grasp, _world(np.array([[PANEL_X + 0.035, -0.15, 0.0]]))[0], atol=0.006)
+    # the door's bar alone is no handle of this drawer; a round knob (as tall as wide) is one
+    assert find_handle(_world(np.concatenate([_front(handle=False), door])), POSE, E) is None
+    knob = _grid((-0.015, 0.015), (-0.015, 0.015), PANEL_X + 0.03, 0.003)
+    assert find_handle(_world(np.concatenate([_front(handle=False), knob])), POSE, E) is not None
+
+
+def test_an_estimated_box_far_too_deep_still_finds_the_handle() -> None:
+    # the estimate's depth is 15 cm too large: its front face stands 15 cm ahead of the real one
+    deep = E + np.array([0.15, 0.0, 0.0])
+    seen = find_handle(_world(_front()), POSE, deep)
+    assert seen is not None
+    np.testing.assert_allclose(seen.grasp, _world(np.array([[PANEL_X + 0.035, 0.0, 0.0]]))[0], atol=0.006)
+
+
+def test_a_long_bar_seen_a_few_degrees_off_is_grasped_at_its_front_where_it_is_grasped() -> None:
+    # a 60 cm bar; the estimated box is yawed 4 deg, so along the bar its front moves 2 cm
+    bar = _grid((-0.3, 0.3), (-0.006, 0.006), PANEL_X + 0.02, 0.003)
+    wide = E + np.array([0.0, 0.1, 0.0])
+    panel = _grid((-wide[1], wide[1]), (-E[2], E[2]), PANEL_X)
+    off = POSE @ make_pose(rot_z(np.deg2rad(4.0)), [0.0, 0.0, 0.0])
+    seen = find_handle(_world(np.concatenate([panel, bar])), off, wide)
+    assert seen is not None
+    local = transform_points(np.linalg.inv(POSE), seen.grasp[None])[0]
+    assert local[0] == pytest.approx(PANEL_X + 0.02, abs=0.004)  # on the bar, not 1-2 cm in front of it
+    assert abs(local[1]) < 0.01
