@@ -23,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import difflib
 import importlib
+import inspect
 from collections.abc import Iterator
 from importlib import metadata
 from typing import Any, Generic, TypeVar
@@ -65,6 +66,46 @@ def parse_spec(spec: str) -> tuple[str, dict[str, Any]]:
                 raise RegistryError(f"malformed spec {spec!r}: option {key.strip()!r} given twice")
             options[key.strip()] = parse_value(value.strip())
     return name, options
+
+
+def _option_type(default: Any) -> type | None:
+    """The type an option's default asks for (None: any; a default of None takes anything)."""
+    for t in (bool, int, float, str):  # bool before int: True is an int too
+        if isinstance(default, t):
+            return t
+    return None
+
+
+def _is_a(value: Any, wanted: type) -> bool:
+    """Whether a parsed spec value is of the option's type (an integer passes for a number)."""
+    if wanted is bool or isinstance(value, bool):
+        return isinstance(value, bool) and wanted is bool
+    if wanted is float:
+        return isinstance(value, (int, float))
+    return isinstance(value, wanted)
+
+
+def check_options(kind: str, name: str, cls: Any, options: dict[str, Any]) -> None:
+    """Refuse, naming the valid ones, an option the class does not take, and a value whose type
+    differs from its default's (a number for a number, true/false for a flag)."""
+    try:
+        params = inspect.signature(cls).parameters
+    except (TypeError, ValueError):  # no signature to read: the constructor decides
+        return
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        return
+    known = [k for k, p in params.items() if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+    for key, value in options.items():
+        if key not in known:
+            close = difflib.get_close_matches(key, known, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            takes = f"its options: {', '.join(known)}" if known else "it takes no options"
+            raise RegistryError(f"{kind} {name!r} has no option {key!r}{hint}; {takes}")
+        wanted = _option_type(params[key].default)
+        if wanted is not None and not _is_a(value, wanted):
+            what = {bool: "true or false", int: "an integer", float: "a number", str: "a string"}[wanted]
+            sep = " (options are separated by commas: NAME:key=value,key=value)" if ":" in str(value) else ""
+            raise RegistryError(f"{kind} {name!r}: option {key!r} must be {what}, got {value!r}{sep}")
 
 
 class Registry(Generic[T]):

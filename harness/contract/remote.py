@@ -20,7 +20,7 @@ and so validated, with :meth:`ArticulationEstimate.from_dict`.
 
 Requests (``op``) and their replies (``{"ok": true, ...}``):
 
-- ``init``: ``class`` (``module:qualname``), ``options``, ``protocol``, ``torch_threads`` (an
+- ``init``: ``class`` (``module:qualname``), ``name`` (optional, for messages), ``options``, ``protocol``, ``torch_threads`` (an
   int sets torch's thread count if torch is importable; null leaves it) -> ``options`` (the
   estimator's resolved options) and ``provenance`` (:func:`class_provenance`).
 - ``prepare``: ``category`` -> nothing.
@@ -55,6 +55,7 @@ from typing import Any
 import numpy as np
 
 from harness.contract.estimator import Estimator, EstimatorError
+from harness.contract.registry import check_options
 from harness.contract.types import ArticulationEstimate, Goal, Observation
 
 PROTOCOL = 1
@@ -297,7 +298,9 @@ class _Server:
             cls = import_class(path)
             if not (isinstance(cls, type) and issubclass(cls, Estimator)):
                 raise EstimatorError(f"{path} is a {type(cls).__name__}, not an Estimator class")
-            self.estimator = cls(**dict(header.get("options") or {}))
+            options = dict(header.get("options") or {})
+            check_options("estimator", str(header.get("name") or cls.__name__), cls, options)
+            self.estimator = cls(**options)
             return {"options": resolved_options(self.estimator), "provenance": class_provenance(cls, path)}
         if op == "prepare":
             self._built().prepare(str(header["category"]))

@@ -9,7 +9,7 @@ from typing import Any
 
 from harness.contract.estimator import Estimator
 from harness.contract.policy import Policy
-from harness.contract.registry import ESTIMATORS, POLICIES, TASKS, RegistryError, parse_spec
+from harness.contract.registry import ESTIMATORS, POLICIES, TASKS, RegistryError, check_options, parse_spec
 from harness.contract.remote import class_path, class_provenance, import_class, resolved_options
 from harness.estimators.oracle import NoisyOracleEstimator, OracleEstimator
 from harness.eval.config import EvalConfig
@@ -27,6 +27,7 @@ def is_privileged(estimator: Estimator) -> bool:
 def _build(registry: Any, spec: str) -> Any:
     name, options = parse_spec(spec)
     cls = registry.get(name)
+    check_options(registry.kind, name, cls, options)
     try:
         return cls(**options)
     except TypeError as exc:
@@ -85,8 +86,10 @@ def open_estimator(
             raise RegistryError(f"estimator {spec!r} names a {type(target).__name__}, not an Estimator class")
         path = _import_path(name, target)
     try:
-        return IsolatedEstimator(path, options, timeout=timeout, python=python, threads=threads)
+        return IsolatedEstimator(path, options, timeout=timeout, python=python, threads=threads, name=name)
     except RemoteError as exc:
+        if exc.remote_type == "RegistryError":  # an option it does not take, or of the wrong type
+            raise RegistryError(str(exc)) from exc
         if exc.remote_type == "TypeError":
             raise RegistryError(f"estimator {name!r} rejects options {options}: {exc}") from exc
         raise

@@ -91,6 +91,7 @@ class IsolatedEstimator(Estimator):
         start_timeout: Seconds starting the process (imports, ``init``) or ``prepare`` may take.
         python: Interpreter to run the server with (default: this one).
         threads: torch threads in the server (e.g. 1 in evaluation workers; None: torch's default).
+        name: The registered name, for messages (the class name if None).
 
     Raises:
         EstimatorError: the server could not start or the estimator could not be built (a
@@ -106,8 +107,9 @@ class IsolatedEstimator(Estimator):
         start_timeout: float = 300.0,
         python: str | None = None,
         threads: int | None = None,
+        name: str | None = None,
     ) -> None:
-        self.class_path, self._options = class_path, dict(options or {})
+        self.class_path, self._options, self.name = class_path, dict(options or {}), name
         self.timeout, self.start_timeout = float(timeout), float(start_timeout)
         self.python, self.threads = python, threads
         self._proc: subprocess.Popen[bytes] | None = None
@@ -162,6 +164,7 @@ class IsolatedEstimator(Estimator):
             "op": "init",
             "protocol": PROTOCOL,
             "class": self.class_path,
+            "name": self.name,
             "options": self._options,
             "torch_threads": self.threads,
         }

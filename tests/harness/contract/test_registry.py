@@ -273,8 +273,19 @@ def test_the_project_registries_come_from_its_entry_points() -> None:
 def test_estimator_specs_through_the_factory() -> None:
     with pytest.raises(RegistryError, match=r"did you mean 'oracle'\?.*dummy"):
         make_estimator("orcale")
-    with pytest.raises(RegistryError, match="rejects options"):
+    with pytest.raises(RegistryError, match="'oracle' has no option 'rot_deg'; it takes no options"):
         make_estimator("oracle:rot_deg=3")
+    with pytest.raises(
+        RegistryError, match=r"no option 'trans' \(did you mean 'trans_m'\?\); its options: rot_deg, trans_m"
+    ):
+        make_estimator("noisy-oracle:trans=0.02")
+    with pytest.raises(RegistryError, match="option 'seed' must be an integer, got 'x'"):
+        make_estimator("noisy-oracle:seed=x")
+    with pytest.raises(RegistryError, match=r"option 'seed' must be an integer, got 1\.5"):
+        make_estimator("noisy-oracle:seed=1.5")
+    with pytest.raises(RegistryError, match=r"must be a number, got '0.1:seed=2' \(options are separated by commas"):
+        make_estimator("noisy-oracle:trans_m=0.1:seed=2")
+    assert make_estimator("noisy-oracle:trans_m=1").trans_m == 1  # an integer is a number
     with pytest.raises(RegistryError, match="already registered"):
         ESTIMATORS.register("oracle", "x:y")
     with pytest.raises(RegistryError, match="malformed spec"):

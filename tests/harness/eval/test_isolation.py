@@ -337,8 +337,10 @@ def test_open_estimator_isolates_all_but_the_privileged_builtins() -> None:
             est.close()
         est.close()  # twice is fine
         assert proc is not None and proc.returncode == 0 and est.pid is None  # exited by itself
-        with pytest.raises(RegistryError, match="rejects options"):
-            open_estimator("test-echo:colour=red")
+        with pytest.raises(RegistryError, match="estimator 'test-echo' has no option 'colour'"):
+            open_estimator("test-echo:colour=red")  # checked in the estimator's own process
+        with pytest.raises(RegistryError, match="option 'scale' must be a number, got 'big'"):
+            open_estimator("test-echo:scale=big")
     for fake in (type("Local", (DummyEstimator,), {}), type("Echo", (EchoEstimator,), {"__module__": "os"})):
         with ESTIMATORS.registered("test-local", fake):
             with pytest.raises(RegistryError, match="does not import as the registered class"):
