@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import os
 import re
 from typing import Any
 
@@ -90,6 +91,8 @@ class EvalConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float) or not 0 < value < 86_400:
                 raise RunError(f"{name} must be a number of seconds in (0, 86400), got {value!r}")
+        if self.asset is not None:  # one run, however its directory was typed (relative, ~)
+            object.__setattr__(self, "asset", os.path.abspath(os.path.expanduser(self.asset)))
         if self.shard is not None:
             # config.json holds the shard as an object: make it a Shard, so equality (resume) holds
             object.__setattr__(self, "shard", _checked_shard(self.shard, self.episodes))

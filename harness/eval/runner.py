@@ -36,6 +36,7 @@ from typing import Any
 from harness.contract.errors import ApeloopError
 from harness.contract.estimator import Estimator
 from harness.contract.registry import POLICIES, parse_spec
+from harness.eval.assets import ASSET_FILE, check_asset_unchanged
 from harness.eval.config import RESUMABLE_FIELDS, EvalConfig, RunError, run_seeds
 from harness.eval.factory import (
     check_task_inputs,
@@ -138,7 +139,13 @@ def _check_config(out: Path, config: EvalConfig) -> None:
             was, now = (f"shard {c.shard}" if c.shard else "no shard" for c in (stored, config))
             raise RunError(f"{out} holds this run as {was}, not {now}; a shard resumes only as the same shard")
         if stored != config:
-            raise RunError(f"{out} holds results of another run ({old}); use a new --out or the same settings")
+            wanted = config.to_dict()
+            held: dict[str, Any] = stored.to_dict() if stored is not None else old if isinstance(old, dict) else {}
+            keys = sorted(k for k in set(held) | set(wanted) if held.get(k) != wanted.get(k))
+            what = ", ".join(f"{k} {held.get(k)!r} -> {wanted.get(k)!r}" for k in keys) or f"its config.json: {old}"
+            raise RunError(
+                f"{out} holds results of another run (changed: {what}); use a new --out or the same settings"
+            )
     write_json_atomic(path, config.to_dict())
 
 
@@ -350,6 +357,8 @@ def _run_locked(
         note(line)
     _check_config(out, config)
     _check_estimator(out, estimator, bool(log.records))
+    if (fingerprint := check_asset_unchanged(out, config, bool(log.records))) is not None:
+        write_json_atomic(out / ASSET_FILE, fingerprint)
     wanted = run_seeds(config)  # the whole run's seeds, or its shard's
     again = {r.seed for r in log.records if r.failure in retry} & set(wanted)
     if again:

@@ -68,6 +68,7 @@ def test_user_urdf_through_the_cli(tmp_path: Path, capsys: pytest.CaptureFixture
     assert _eval_on_asset(write_asset(tmp_path / "notebook"), out) == 0
     record = json.loads((out / "episodes.jsonl").read_text())
     assert record["instance"] == "urdf/notebook" and record["failure"] != "estimator_failure"
+    assert json.loads((out / "asset.json").read_text())["objects"] == ["."]  # what a resume checks
     broken = write_asset(tmp_path / "broken", mesh=False)
     capsys.readouterr()
     assert _eval_on_asset(broken, tmp_path / "run2") == 2

@@ -104,7 +104,7 @@ def test_resume_skips_recorded_episodes_and_drops_a_torn_line(tmp_path: Path) ->
     assert summary.provenance["seeds"] == episode_seeds(1, 3)
     for key in ("rotation_error_deg", "translation_error_m", "axis_angle_error_deg", "axis_distance_error_m"):
         assert summary.metrics[key].n + summary.metrics[key].failed > 0
-    with pytest.raises(RunError, match="another run"):
+    with pytest.raises(RunError, match=r"another run \(changed: task 'OpenLaptop-v2' -> 'OpenDrawer-v2'\)"):
         run_eval(EvalConfig("OpenDrawer-v2", "oracle", episodes=1, seed=1), out)
 
 
