@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from typing import Any
 
@@ -18,14 +19,63 @@ class CompareError(HarnessError, ValueError):
     """Two runs cannot be paired (other tasks, no shared seeds)."""
 
 
+SCENE_KEYS = ("split", "asset")
+"""Configuration that decides which objects a run's episodes show: runs pair only where it agrees."""
+SENSING_KEYS = ("depth_noise", "viewpoint", "n_points", "policy")
+"""Configuration that changes what the estimator sees or the robot does on the same objects: runs
+that differ in it still pair (sensing against sensing), and the comparison says so."""
+
+
+def config_of(run: Run) -> dict[str, Any]:
+    """The run's configuration as its summary recorded it (empty for a summary without one)."""
+    return dict(run.summary.provenance.get("config") or {})
+
+
+def scene_of(run: Run) -> str:
+    """The objects a run's episodes show, in words: the split, or the ``--asset`` directory."""
+    c = config_of(run)
+    return f"asset {c['asset']}" if c.get("asset") else f"split {c.get('split', 'test')}"
+
+
+def scene_id(run: Run) -> str:
+    """What :func:`scene_of` names, independent of where the objects lie: the split, or the
+    fingerprint of the run's objects (``asset.json``; the path for a run written before it)."""
+    c = config_of(run)
+    if not c.get("asset"):
+        return f"split {c.get('split', 'test')}"
+    try:
+        return f"objects {json.loads((run.path / 'asset.json').read_text())['sha256']}"
+    except (OSError, ValueError, KeyError, TypeError):
+        return f"asset {c['asset']}"
+
+
+def _differences(a: Run, b: Run, keys: tuple[str, ...]) -> dict[str, list[Any]]:
+    ca, cb = config_of(a), config_of(b)
+    return {k: [ca.get(k), cb.get(k)] for k in keys if ca.get(k) != cb.get(k)}
+
+
 def compare_pair(a: Run, b: Run) -> dict[str, Any]:
-    """Success difference with an exact McNemar test, and paired error differences (b - a)."""
+    """Success difference with an exact McNemar test, and paired error differences (b - a).
+
+    Raises:
+        CompareError: other tasks, no shared seeds, or episodes of other objects (another split
+            or ``--asset``: the same seed shows another instance).
+    """
     if a.summary.task != b.summary.task:
         raise CompareError(f"cannot pair runs of different tasks: {a.summary.task} vs {b.summary.task}")
     sa, sb = a.by_seed(), b.by_seed()
     seeds = sorted(set(sa) & set(sb))
     if not seeds:
         raise CompareError(f"{a.path} and {b.path} share no seeds")
+    other = [x for x in seeds if sa[x].instance != sb[x].instance]
+    if other:
+        diff = "; ".join(f"{k} {u!r} against {v!r}" for k, (u, v) in _differences(a, b, SCENE_KEYS).items())
+        raise CompareError(
+            f"{a.path} and {b.path} are not the same episodes: seed {other[0]} shows {sa[other[0]].instance!r} "
+            f"in one and {sb[other[0]].instance!r} in the other ({len(other)} of {len(seeds)} shared seeds differ"
+            + (f"; {diff}" if diff else "")
+            + "); runs pair only on the same objects"
+        )
     succ_a = [sa[s].success for s in seeds]
     succ_b = [sb[s].success for s in seeds]
     diffs: dict[str, Any] = {}
@@ -37,6 +87,8 @@ def compare_pair(a: Run, b: Run) -> dict[str, Any]:
         "a": {"path": str(a.path), "estimator": a.summary.estimator, "success_rate": float(np.mean(succ_a))},
         "b": {"path": str(b.path), "estimator": b.summary.estimator, "success_rate": float(np.mean(succ_b))},
         "task": a.summary.task,
+        "scene": scene_of(a),
+        "differs": _differences(a, b, SENSING_KEYS),
         "paired_episodes": len(seeds),
         "success_difference": float(np.mean(succ_b) - np.mean(succ_a)),
         "mcnemar": mcnemar_exact(succ_a, succ_b),
@@ -82,6 +134,11 @@ def to_markdown(result: dict[str, Any]) -> str:
             f"{p['success_difference']:+.3f} | {m['a_only']} | {m['b_only']} | {m['p_value']:.4g} | "
             f"{f(d['translation_error_m']['median_difference'], '+.4f')} | {f(d['rotation_error_deg']['median_difference'], '+.2f')} |"
         )
+    scenes = sorted({p["scene"] for p in result["pairs"] if p.get("scene")})
+    lines += ["", f"Objects: {', '.join(scenes)}."] if scenes else []
+    for p in result["pairs"]:
+        for k, (u, v) in p.get("differs", {}).items():
+            lines.append(f"- {p['a']['estimator']} and {p['b']['estimator']} differ in {k}: {u!r} against {v!r}")
     rc = result.get("rank_correlation_error_vs_success")
     if rc:
         lines += ["", "Rank correlation (Spearman) across runs between median target-part error and success rate:", ""]

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from harness.analysis.compare import scene_id, scene_of
 from harness.eval.config import HarnessError
 from harness.eval.records import Run
 from harness.metrics.stats import bootstrap_median_ci, wilson_interval
@@ -48,6 +49,8 @@ class Baseline:
     successes: int
     success_rate: float
     median_target_errors: dict[str, float]
+    objects: str | None = None
+    """The run's objects (:func:`~harness.analysis.compare.scene_id`); None in older baselines."""
 
     @classmethod
     def from_dict(cls, d: Any, where: str = "baseline") -> Baseline:
@@ -70,8 +73,17 @@ class Baseline:
             isinstance(v, int | float) and not isinstance(v, bool) for v in errors.values()
         ):
             raise GateError(f"{where}: median_target_errors must map metric names to numbers, got {errors!r}")
+        objects = d.get("objects")
+        if objects is not None and not isinstance(objects, str):
+            raise GateError(f"{where}: objects must be a string, got {objects!r}")
         return cls(
-            str(d["task"]), str(d["estimator"]), int(d["episodes"]), int(d["successes"]), float(rate), dict(errors)
+            str(d["task"]),
+            str(d["estimator"]),
+            int(d["episodes"]),
+            int(d["successes"]),
+            float(rate),
+            dict(errors),
+            objects,
         )
 
 
@@ -97,6 +109,7 @@ def make_baseline(run: Run) -> dict[str, Any]:
         "successes": run.summary.successes,
         "success_rate": run.summary.success_rate,
         "median_target_errors": {k: run.median_target_error(k) for k in GATED_ERRORS},
+        "objects": scene_id(run),
     }
 
 
@@ -107,6 +120,11 @@ def check(run: Run, baseline: Baseline, rel_tol: float = 0.10) -> list[Violation
             raise GateError(
                 f"baseline is for {key} {getattr(baseline, key)!r}, the run is {getattr(run.summary, key)!r}"
             )
+    if baseline.objects is not None and baseline.objects != scene_id(run):
+        raise GateError(
+            f"baseline is for other objects ({baseline.objects}), the run shows {scene_id(run)} ({scene_of(run)}); "
+            "write a baseline from a run on these objects"
+        )
     out: list[Violation] = []
     n, wins = run.summary.episodes, run.summary.successes
     _, hi = wilson_interval(wins, n)

@@ -12,7 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from harness.analysis.compare import compare_runs, to_markdown
+from harness.analysis.compare import CompareError, compare_runs, scene_of, to_markdown
 from harness.analysis.objects import objects_markdown
 from harness.analysis.sweep import ERROR_OF_KIND, predict_success
 from harness.eval.records import Run, load_run, read_json
@@ -167,13 +167,13 @@ def write_report(run_dirs: list[Path], out: Path, sweep_dirs: list[Path] | None 
         *([""] if any(r.notes for r in runs) else []),
         "## Success",
         "",
-        "| task | estimator | episodes | success | 95 % CI | estimator failures | all parts 5°/5 cm | median estimate s | median episode s |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| task | objects | estimator | episodes | success | 95 % CI | estimator failures | all parts 5°/5 cm | median estimate s | median episode s |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in runs:
         s = r.summary
         md.append(
-            f"| {s.task} | {s.estimator} | {s.episodes} | {s.success_rate:.3f} | {s.success_ci95[0]:.3f}-{s.success_ci95[1]:.3f} | "
+            f"| {s.task} | {scene_of(r)} | {s.estimator} | {s.episodes} | {s.success_rate:.3f} | {s.success_ci95[0]:.3f}-{s.success_ci95[1]:.3f} | "
             f"{s.estimator_failures} | {s.all_parts_5deg_5cm:.2f} | {s.timing['estimate_s']:.4f} | {s.timing['episode_s']:.3f} |"
         )
     md += [
@@ -263,15 +263,14 @@ def write_report(run_dirs: list[Path], out: Path, sweep_dirs: list[Path] | None 
             + ["", "Predicted (from the curves) against measured success:", ""]
             + lines
         )
-    for task in sorted({r.summary.task for r in runs}):
-        sub = [r for r in runs if r.summary.task == task]
+    for task, scene in sorted({(r.summary.task, scene_of(r)) for r in runs}):
+        sub = [r for r in runs if r.summary.task == task and scene_of(r) == scene]
         if len(sub) >= 2:
-            md += [
-                "",
-                f"## Paired comparison on {task} (first run against each)",
-                "",
-                to_markdown(compare_runs(sub)).split("\n", 2)[2],
-            ]
+            md += ["", f"## Paired comparison on {task}, {scene} (first run against each)", ""]
+            try:
+                md.append(to_markdown(compare_runs(sub)).split("\n", 2)[2])
+            except CompareError as exc:
+                md.append(f"Not paired: {exc}")
     path = out / "report.md"
     path.write_text("\n".join(md) + "\n")
     return path

@@ -189,3 +189,28 @@ def test_markdown_layout() -> None:
     )
     result["rank_correlation_error_vs_success"] = None
     assert to_markdown(result).endswith("| -0.0123 | n/a |\n")
+
+
+def _scene_run(name: str, instances: dict[int, str], **config: object) -> Run:
+    """A run whose seed i showed ``instances[i]`` (all opened), under ``config``."""
+    records = [EpisodeRecord(s, True, None, None, TIMING, instance=i, target_part="lid") for s, i in instances.items()]
+    cfg = EvalConfig("OpenLaptop-v2", name, episodes=len(records), **config)  # type: ignore[arg-type]
+    return Run(Path(f"runs/{name}"), summarize_run(records, cfg, {"config": cfg.to_dict()}), records)
+
+
+def test_runs_on_other_objects_are_not_paired_and_sensing_differences_are_said() -> None:
+    procedural = _scene_run("dicart", {0: "laptop/test/3", 1: "laptop/test/7"})
+    real = _scene_run("dicart", {0: "urdf/10211", 1: "urdf/9960"}, asset="/data/laptops")
+    with pytest.raises(
+        CompareError,
+        match=r"not the same episodes: seed 0 shows 'laptop/test/3' in one and 'urdf/10211'.*2 of 2 shared seeds differ; asset None against '/data/laptops'",
+    ):
+        compare_pair(procedural, real)
+    noisy = _scene_run("dicart", {0: "laptop/test/3", 1: "laptop/test/7"}, depth_noise="realistic")
+    out = compare_pair(procedural, noisy)  # the same objects, another sensor: paired, and said
+    assert out["paired_episodes"] == 2 and out["differs"] == {"depth_noise": ["none", "realistic"]}
+    assert out["scene"] == "split test"
+    md = to_markdown(compare_runs([procedural, noisy]))
+    assert (
+        "Objects: split test." in md and "- dicart and dicart differ in depth_noise: 'none' against 'realistic'" in md
+    )

@@ -7,6 +7,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -279,6 +280,25 @@ def test_a_baseline_of_another_task_or_estimator_is_refused() -> None:
         check(run, Baseline("OpenLaptop-v2", "oracle", 3, 3, 1.0, {}))
 
 
+def test_a_baseline_of_other_objects_is_refused(tmp_path: Path) -> None:
+    run = _run([True] * 3)
+    base = Baseline.from_dict(make_baseline(run))
+    real = dataclasses.replace(
+        run, summary=dataclasses.replace(run.summary, provenance={"config": {"asset": "/x/cabinets"}})
+    )
+    with pytest.raises(
+        GateError, match=r"baseline is for other objects \(split test\), the run shows asset /x/cabinets"
+    ):
+        check(real, base)
+    (tmp_path / "asset.json").write_text(json.dumps({"sha256": "abc", "objects": ["a"]}))
+    here = dataclasses.replace(real, path=tmp_path)
+    assert Baseline.from_dict(make_baseline(here)).objects == "objects abc"  # the objects, wherever they lie
+    assert check(here, Baseline.from_dict(make_baseline(here))) == []
+    assert check(real, dataclasses.replace(base, objects=None)) == []  # a baseline from before: not checked
+    with pytest.raises(GateError, match="objects must be a string"):
+        Baseline.from_dict({**make_baseline(run), "objects": 3})
+
+
 # --- writing a baseline, and the command line -------------------------------------------------------
 
 
@@ -294,6 +314,7 @@ def test_make_baseline_describes_the_run_and_the_run_passes_it() -> None:
         "successes": 3,
         "success_rate": 0.75,
         "median_target_errors": {"rotation_error_deg": 2.5, "translation_error_m": 0.025, "axis_angle_error_deg": 0.35},
+        "objects": "split test",
     }
     assert b["median_target_errors"] == {k: run.median_target_error(k) for k in KEYS}
     assert check(run, Baseline.from_dict(json.loads(json.dumps(b)))) == []
