@@ -76,6 +76,26 @@ def read_semantics(path: Path) -> dict[str, tuple[str, str]]:
     return out
 
 
+def _check_object_dir(d: Path) -> None:
+    """Refuse, saying what it is, a directory that is no PartNet-Mobility object: none at all, a
+    collection of objects (import each), or one without ``mobility.urdf``."""
+    if not d.is_dir():
+        raise UrdfError(f"{d}: no such directory")
+    if (d / "mobility.urdf").is_file():
+        return
+    inner = sorted(p.parent.name for p in d.glob("*/mobility.urdf"))
+    if inner:
+        shown = ", ".join(inner[:4]) + (", ..." if len(inner) > 4 else "")
+        raise UrdfError(
+            f"{d}: a directory of {len(inner)} objects ({shown}), not one object; import each "
+            f"(apeloop asset import {d / inner[0]}), then evaluate on the collection with --asset {d}"
+        )
+    raise UrdfError(
+        f"{d}: no mobility.urdf here; a PartNet-Mobility object's directory holds mobility.urdf, "
+        "semantics.txt, mobility_v2.json and meta.json"
+    )
+
+
 def read_category(d: Path, category: str | None) -> str:
     """The apeloop category: ``category`` if given, else from ``meta.json``'s ``model_cat``."""
     accepted = ", ".join(f"{k} ({v})" for k, v in MODEL_CATEGORIES.items())
@@ -165,6 +185,7 @@ def infer_mapping(directory: str | Path, category: str | None = None) -> tuple[d
         TaskError: an unknown ``category`` override.
     """
     d = Path(directory)
+    _check_object_dir(d)
     cat = read_category(d, category)
     tree = UrdfTree(d / "mobility.urdf")
     semantics = read_semantics(d / "semantics.txt")

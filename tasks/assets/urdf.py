@@ -193,6 +193,8 @@ def load_urdf_asset(directory: str | os.PathLike[str], mapping: str | os.PathLik
     """
     d = Path(directory)
     map_path = Path(mapping) if mapping is not None else d / MAPPING_FILE
+    if not d.is_dir():
+        raise UrdfError(f"{d}: no such directory (--asset takes an object's directory or a collection of them)")
     for f in (d / "mobility.urdf", d / "semantics.txt", map_path):
         if not f.is_file():
             raise UrdfError(f"{f}: missing (a user asset needs mobility.urdf, semantics.txt and a mapping file)")

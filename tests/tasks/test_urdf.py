@@ -101,7 +101,7 @@ def test_check_asset_refuses_a_broken_asset_naming_the_file(tmp_path: Path) -> N
     assert isinstance(info.value, UrdfError)
     message = str(info.value)
     assert str(broken / "mobility.urdf") in message and "not valid XML" in message and "\n" not in message
-    with pytest.raises(TaskError, match=r"missing"):
+    with pytest.raises(TaskError, match=r"nowhere: no such directory"):
         OpenLaptopEnv.check_asset(str(tmp_path / "nowhere"))
 
 

@@ -143,7 +143,7 @@ def test_a_directory_that_is_neither_an_object_nor_a_collection_is_refused(tmp_p
         (d / "semantics.txt").write_text("link_0 free base\n")
     with pytest.raises(UrdfError, match=rf"^{re.escape(str(d))}: neither a user asset .* nor a collection"):
         OpenLaptopEnv.check_asset(d)
-    with pytest.raises(UrdfError, match=r"mobility.urdf: missing"):  # no directory at all: as before
+    with pytest.raises(UrdfError, match=r"nowhere: no such directory \(--asset takes"):  # no directory at all
         OpenLaptopEnv.check_asset(tmp_path / "nowhere")
 
 

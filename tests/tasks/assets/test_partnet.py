@@ -304,3 +304,15 @@ def test_scale_ranges_are_real_sizes_cut_to_the_robots_reach() -> None:
     (s_lo, s_hi), note = scale_range("drawer", 1.2, 1.1)  # a tall cabinet's top drawer near its top
     assert s_lo == pytest.approx(lo / 1.2) and s_hi == pytest.approx(DRAWER_REACH / 1.1) and "Panda's reach" in note
     assert s_lo < s_hi < hi / 1.2
+
+
+def test_what_is_not_one_object_s_directory_is_said_for_what_it_is(tmp_path: Path) -> None:
+    with pytest.raises(UrdfError, match="laptop: no such directory"):
+        infer_mapping(tmp_path / "laptop")
+    write_laptop(tmp_path / "set" / "a")
+    write_laptop(tmp_path / "set" / "b")
+    with pytest.raises(UrdfError, match=r"a directory of 2 objects \(a, b\), not one object; import each .*set/a\)"):
+        infer_mapping(tmp_path / "set")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(UrdfError, match=r"empty: no mobility\.urdf here"):
+        infer_mapping(tmp_path / "empty", category="laptop")  # before the category, which it would ask for
