@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from tasks.assets.partnet import read_semantics
+from tasks.assets.sizing import SIZES
 from tasks.assets.urdf import MAPPING_FILE, UrdfAsset
 from tasks.errors import TaskError
 
@@ -57,6 +58,15 @@ def describe(asset: UrdfAsset, directory: str | Path) -> list[str]:
         lines.append(line)
     if asset.kept_closed:
         lines.append("  kept closed: " + ", ".join(f"{link} ({label(link)})" for link in asset.kept_closed))
+    if asset.category in SIZES:  # a scale typed by hand can make a toy or a giant of it
+        measure, axis, (real_lo, real_hi) = SIZES[asset.category]
+        size_lo, size_hi = (2 * asset.extents[root][axis] * s / asset.scale for s in (lo, hi))
+        if size_lo < 0.8 * real_lo or size_hi > 1.25 * real_hi:
+            lines.append(
+                f"  warning: the {root}'s {measure} is {size_lo:.3f}-{size_hi:.3f} m; real ones are "
+                f"{real_lo:.2f}-{real_hi:.2f} m (the task runs it, but the robot was set up for real sizes: "
+                "check the mapping's scale)"
+            )
     return lines
 
 

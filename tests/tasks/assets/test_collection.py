@@ -4,6 +4,7 @@ object (tasks.placement.episode_object). No simulator: the task classes only che
 
 from __future__ import annotations
 
+import json
 import re
 from collections import Counter
 from pathlib import Path
@@ -152,6 +153,14 @@ def test_asset_check_describes_every_object_of_a_collection(tmp_path: Path, caps
     assert _run(["asset", "check", str(root)]) == 0
     out = capsys.readouterr().out
     assert "urdf/a: a laptop" in out and "urdf/b: a laptop" in out and "OpenLaptop-v2 accepts it" in out
+    assert "warning" not in out  # the notebooks are laptop-sized
+    mapping = json.loads((root / "a" / "apeloop.json").read_text())
+    (root / "a" / "apeloop.json").write_text(json.dumps({**mapping, "scale": 0.2}))  # a 5 cm laptop
+    assert _run(["asset", "check", str(root)]) == 0  # it runs...
+    assert re.search(
+        r"warning: the base's width is 0\.064-0\.064 m; real ones are 0\.30-0\.40 m", capsys.readouterr().out
+    )
+    (root / "a" / "apeloop.json").write_text(json.dumps(mapping))
     write_asset(root / "c", mesh=False)
     assert _run(["asset", "check", str(root)]) == 1
     out = capsys.readouterr().out
