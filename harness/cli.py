@@ -22,7 +22,7 @@ from harness.contract.registry import COMMANDS, TASKS
 def _cmd_eval(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from harness.eval.config import PRESETS, EvalConfig, RunError, parse_shard, run_seeds
+    from harness.eval.config import PRESETS, EvalConfig, RunError, parse_shard
     from harness.eval.records import EpisodeRecord
     from harness.eval.runner import run_eval
     from harness.eval.tracking import RunTracker, parse_report_to
@@ -50,7 +50,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         shard=shard,
     )
     desc = f"{args.task} {args.estimator}" + (f" shard {shard}" if shard else "")
-    bar = tqdm(total=len(run_seeds(config)), desc=desc, unit="ep", disable=args.quiet)
+    bar: Any = None  # shown from the first episode on: a run refused by its checks prints one line
     wins = 0
 
     def note(line: str) -> None:
@@ -62,8 +62,10 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     tracker = RunTracker(report_to, Path(args.out), config, args.report_project, warn, note)
 
     def on_episode(record: EpisodeRecord, done: int, total: int) -> None:
-        nonlocal wins
+        nonlocal wins, bar
         wins += record.success
+        if bar is None:
+            bar = tqdm(total=total, desc=desc, unit="ep", disable=args.quiet)
         bar.n = done
         bar.set_postfix(success=f"{wins}/{done}", last=record.failure or "ok")
         bar.refresh()
@@ -81,7 +83,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
             backend=args.backend,
             address=args.address,
         )
-        bar.close()
+        if bar is not None:
+            bar.close()
         tracker.finish()
     lo, hi = summary.success_ci95
     print(

@@ -39,6 +39,19 @@ def test_bad_command_lines_get_one_clear_line(
     assert not out.exists()  # nothing created, nothing destroyed
 
 
+@pytest.mark.sim
+def test_a_run_refused_after_its_estimator_started_still_prints_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Without --quiet: no progress bar is drawn before the checks pass."""
+    out = tmp_path / "out"
+    argv = ["eval", "--task", "OpenDrawer-v2", "--estimator", "dicart:step=10", "--episodes", "1", "--out", str(out)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "has no option 'step' (did you mean 'steps'?)" in err[0] and "ep/s" not in err[0]
+    assert not out.exists()
+
+
 def _eval_on_asset(asset: Path, out: Path) -> int:
     return main(
         [
