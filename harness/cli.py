@@ -299,12 +299,18 @@ def _add_core_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("dirs", nargs="+", help="the first run is compared with each of the others")
     p.add_argument("--json", default=None, help="also write the comparison as JSON")
     p.set_defaults(func=_cmd_compare)
-    p = sub.add_parser("sweep", help="tolerance curves: the noisy oracle over a grid of injected errors")
-    p.add_argument("--task", nargs="+", default=["OpenDrawer-v2", "OpenLaptop-v2"])
-    p.add_argument("--episodes", type=int, default=20)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--workers", type=int, default=0)
-    p.add_argument("--out", default="runs/sweep")
+    p = sub.add_parser(
+        "sweep",
+        help="tolerance curves: the noisy oracle over a grid of injected errors",
+        description="Runs the noisy oracle at 5 levels each of rotation (0-30 deg), translation (0-0.05 m) "
+        "and axis (0-30 deg) error, and at 4 levels of all three together, on the same seeds: 19 runs of "
+        "--episodes each per task (about 2 minutes a task at 20 episodes on one core); resumable.",
+    )
+    p.add_argument("--task", nargs="+", default=["OpenDrawer-v2", "OpenLaptop-v2"], help="tasks to sweep")
+    p.add_argument("--episodes", type=int, default=20, help="episodes per grid point")
+    p.add_argument("--seed", type=int, default=0, help="run seed (the same episodes at every point)")
+    p.add_argument("--workers", type=int, default=0, help="worker processes per run (0: in this process)")
+    p.add_argument("--out", default="runs/sweep", help="output directory (DIR/<task>/<kind>_<level>/, DIR/sweep.json)")
     p.set_defaults(func=_cmd_sweep)
     p = sub.add_parser("check", help="regression gate: exit 1 when success drops or errors grow beyond sampling noise")
     p.add_argument("dir")
