@@ -67,7 +67,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         if bar is None:
             bar = tqdm(total=total, desc=desc, unit="ep", disable=args.quiet)
         bar.n = done
-        bar.set_postfix(success=f"{wins}/{done}", last=record.failure or "ok")
+        bar.set_postfix(success=f"{wins}/{done}", last=record.failure or "ok", refresh=False)
         bar.refresh()
         tracker.episode(record)  # mirrors the record just appended; never raises
 

@@ -36,7 +36,7 @@ from tasks.errors import TaskError
 from tasks.noise import make_depth_noise
 from tasks.placement import beyond_limits, centre_on_part, episode_instance, episode_object, seeded_rng
 from tasks.points import DEFAULT_POINTS, object_points, visible_ratios
-from tasks.sensing import CAMERA, CameraTaskEnv, Capture
+from tasks.sensing import CAMERA, CameraTaskEnv, Capture, has_cuda
 from tasks.viewpoints import WIDE_VIEWPOINT, CameraRig
 
 # The Panda stands on a pedestal 0.35 m below the table top, just off the table's near edge:
@@ -128,6 +128,8 @@ class ArticulatedTaskEnv(CameraTaskEnv):
         self._render_count = 0
         kwargs.setdefault("obs_mode", "depth+segmentation")
         kwargs.setdefault("sim_backend", "cpu")
+        if "render_backend" not in kwargs and not has_cuda():
+            kwargs["render_backend"] = "cpu"  # what ManiSkill falls back to, without its warning each time
         if int(kwargs.get("num_envs", 1)) != 1:
             raise TaskError(
                 "apeloop tasks run one environment per process (num_envs=1); use the harness's workers to parallelise"

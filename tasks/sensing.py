@@ -116,6 +116,13 @@ def _depth_and_segmentation(data: dict[str, torch.Tensor]) -> tuple[np.ndarray, 
     return depth, seg
 
 
+def has_cuda() -> bool:
+    """Whether a CUDA device can render (torch is loaded with ManiSkill already)."""
+    import torch
+
+    return bool(torch.cuda.is_available())
+
+
 class CameraTaskEnv(BaseEnv):
     """A ManiSkill environment whose camera labels the pixels of one articulated object.
 
