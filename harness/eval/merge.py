@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from harness.contract.errors import ApeloopError
+from harness.eval.assets import ASSET_FILE
 from harness.eval.config import EvalConfig, RunError, Shard, episode_seeds, run_seeds
 from harness.eval.records import SCHEMA_VERSION, EpisodeRecord, RunSummary, read_json, scan_records
 from harness.eval.runner import ATTEMPTS, write_json_atomic
@@ -159,6 +160,14 @@ def _differences(a: Any, b: Any) -> str:
     return ", ".join(f"{k} {a.get(k)!r} -> {b.get(k)!r}" for k in keys)
 
 
+def _objects(path: Path) -> tuple[Any, Any] | None:
+    """The objects and hash of a shard's ``asset.json`` (None without one)."""
+    if not (path / ASSET_FILE).exists():
+        return None
+    d = read_json(path / ASSET_FILE)  # a malformed one is an error naming it
+    return (d.get("objects"), d.get("sha256")) if isinstance(d, dict) else None
+
+
 def _check_one_run(shards: Sequence[ShardDir]) -> None:
     """Refuse shards of different runs, splits or estimators, a shard given twice, and a seed
     recorded in two shards."""
@@ -166,6 +175,11 @@ def _check_one_run(shards: Sequence[ShardDir]) -> None:
     base = dataclasses.replace(first.config, shard=None).to_dict()
     for s in shards[1:]:
         other = dataclasses.replace(s.config, shard=None).to_dict()
+        prints = [_objects(first.path), _objects(s.path)]
+        if None not in prints:  # the same objects may lie elsewhere on each node
+            if prints[0] != prints[1]:
+                raise MergeError(f"{first.path} and {s.path} ran on other objects (their asset.json differ)")
+            base.pop("asset", None), other.pop("asset", None)
         if other != base:
             raise MergeError(
                 f"{first.path} and {s.path} are shards of different runs ({_differences(base, other)}); "
@@ -293,6 +307,8 @@ def _write(
         staging.mkdir()
         write_json_atomic(staging / "config.json", config.to_dict())
         write_json_atomic(staging / "estimator.json", shards[0].estimator_options)
+        if (shards[0].path / ASSET_FILE).exists():
+            write_json_atomic(staging / ASSET_FILE, read_json(shards[0].path / ASSET_FILE))
         _write_jsonl_atomic(staging / "episodes.jsonl", [r.to_dict() for r in records])
         order = {seed: i for i, seed in enumerate(run_seeds(config))}
         attempts = sorted((a for s in shards for a in s.attempts), key=lambda a: order[a["seed"]])  # stable

@@ -277,3 +277,22 @@ def test_a_failed_write_leaves_nothing(
     with pytest.raises(MergeError, match=rf"cannot write {tmp_path / 'merged'}: .*(No space left|cross-device)"):
         merge_shards(dirs, tmp_path / "merged")
     _nothing_written(tmp_path, tmp_path / "merged")
+
+
+def test_shards_on_objects_lying_elsewhere_merge_and_on_other_objects_are_refused(
+    tmp_path: Path, fake: list[list[int]]
+) -> None:
+    dirs = _shards(tmp_path / "shards")
+    fingerprint = {"path": "/node0/objects", "objects": ["a", "b"], "sha256": "f00"}
+    for i, d in enumerate(dirs):  # each node holds the same objects under its own path
+        config = json.loads((d / "config.json").read_text())
+        (d / "config.json").write_text(json.dumps({**config, "asset": f"/node{i}/objects"}))
+        (d / "asset.json").write_text(json.dumps({**fingerprint, "path": f"/node{i}/objects"}))
+    merge_shards(dirs, tmp_path / "merged")
+    assert json.loads((tmp_path / "merged" / "asset.json").read_text())["objects"] == ["a", "b"]
+    (dirs[2] / "asset.json").write_text(json.dumps({**fingerprint, "objects": ["a", "b", "c"], "sha256": "bad"}))
+    with pytest.raises(MergeError, match="ran on other objects"):
+        merge_shards(dirs, tmp_path / "merged2")
+    (dirs[2] / "asset.json").unlink()  # a shard without a fingerprint: the paths must agree, as before
+    with pytest.raises(MergeError, match="shards of different runs"):
+        merge_shards(dirs, tmp_path / "merged3")
