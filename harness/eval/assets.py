@@ -44,10 +44,11 @@ def check_asset_unchanged(out: Path, config: EvalConfig, has_records: bool) -> d
         if old.get("objects") != now["objects"]:
             added = sorted(set(now["objects"]) - set(old.get("objects") or []))
             gone = sorted(set(old.get("objects") or []) - set(now["objects"]))
+            what = "; ".join(f"{k} {', '.join(v)}" for k, v in (("added", added), ("removed", gone)) if v)
             raise RunError(
                 f"{out}: the objects of {config.asset} changed since its episodes were recorded "
-                f"(added {added}, removed {gone}); each episode draws its object by its seed, so the "
-                "rest of the run would not be the same episodes; use a new --out"
+                f"({what}); each episode draws its object by its seed, so the rest of the run would "
+                "not be the same episodes; use a new --out"
             )
         if old.get("sha256") != now["sha256"]:
             raise RunError(

@@ -124,14 +124,17 @@ def _check_estimator(out: Path, estimator: Estimator, has_records: bool) -> None
     write_json_atomic(path, options)
 
 
-def _check_config(out: Path, config: EvalConfig) -> None:
+def _check_config(out: Path, config: EvalConfig, moved: bool = False) -> None:
     """Refuse to resume a directory that holds another run (the episode count and the fault
-    limits may change: :data:`~harness.eval.config.RESUMABLE_FIELDS`; the shard may not)."""
+    limits may change: :data:`~harness.eval.config.RESUMABLE_FIELDS`; the shard may not; with
+    ``moved``, its objects were found unchanged under another ``--asset`` path)."""
     path = out / "config.json"
     if path.exists():
         old = read_json(path)
         try:
             kept = {k: getattr(config, k) for k in RESUMABLE_FIELDS}
+            if moved and isinstance(old, dict) and old.get("asset"):
+                kept["asset"] = config.asset
             stored = EvalConfig.from_dict({**old, **kept}) if isinstance(old, dict) else None
         except ApeloopError:
             stored = None
@@ -355,9 +358,10 @@ def _run_locked(
     log = scan_records(episodes_path)
     for line in log.notes(episodes_path):
         note(line)
-    _check_config(out, config)
+    fingerprint = check_asset_unchanged(out, config, bool(log.records))  # the same objects, wherever they lie
+    _check_config(out, config, moved=fingerprint is not None and (out / ASSET_FILE).exists())
     _check_estimator(out, estimator, bool(log.records))
-    if (fingerprint := check_asset_unchanged(out, config, bool(log.records))) is not None:
+    if fingerprint is not None:
         write_json_atomic(out / ASSET_FILE, fingerprint)
     wanted = run_seeds(config)  # the whole run's seeds, or its shard's
     again = {r.seed for r in log.records if r.failure in retry} & set(wanted)

@@ -52,7 +52,7 @@ def test_a_run_refused_after_its_estimator_started_still_prints_one_line(
     assert not out.exists()
 
 
-def _eval_on_asset(asset: Path, out: Path) -> int:
+def _eval_on_asset(asset: Path, out: Path, episodes: int = 1) -> int:
     return main(
         [
             "eval",
@@ -63,7 +63,7 @@ def _eval_on_asset(asset: Path, out: Path) -> int:
             "--asset",
             str(asset),
             "--episodes",
-            "1",
+            str(episodes),
             "--out",
             str(out),
             "--quiet",
@@ -82,6 +82,10 @@ def test_user_urdf_through_the_cli(tmp_path: Path, capsys: pytest.CaptureFixture
     record = json.loads((out / "episodes.jsonl").read_text())
     assert record["instance"] == "urdf/notebook" and record["failure"] != "estimator_failure"
     assert json.loads((out / "asset.json").read_text())["objects"] == ["."]  # what a resume checks
+    (tmp_path / "notebook").rename(tmp_path / "moved")  # the same object elsewhere: the run resumes
+    assert _eval_on_asset(tmp_path / "moved", out, episodes=2) == 0
+    assert len((out / "episodes.jsonl").read_text().splitlines()) == 2
+    assert json.loads((out / "config.json").read_text())["asset"] == str(tmp_path / "moved")
     broken = write_asset(tmp_path / "broken", mesh=False)
     capsys.readouterr()
     assert _eval_on_asset(broken, tmp_path / "run2") == 2

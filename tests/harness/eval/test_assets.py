@@ -33,7 +33,7 @@ def test_a_changed_collection_is_refused_and_a_moved_one_is_not(tmp_path: Path) 
     assert first is not None and first["objects"] == ["a"] and first["path"] == str(root)
     assert _run(out, root) == first  # the same objects: resumes
     write_asset(root / "b")  # one object more: the seeds would draw other objects
-    with pytest.raises(RunError, match=r"objects of .* changed .*added \['b'\], removed \[\]"):
+    with pytest.raises(RunError, match=r"objects of .* changed .*\(added b\)"):
         _run(out, root)
     shutil.rmtree(root / "b")
     mapping = json.loads((root / "a" / "apeloop.json").read_text())
