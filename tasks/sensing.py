@@ -136,6 +136,18 @@ class CameraTaskEnv(BaseEnv):
     _label_of_id: dict[int, int]
     _noise_rng: np.random.Generator
 
+    @classmethod
+    def check_inputs(cls, split: str, depth_noise: str) -> None:
+        """Refuse, without building an environment, a split or depth-noise preset this task does
+        not know (:class:`~tasks.errors.TaskError` naming the valid ones)."""
+        from tasks.assets.splits import split_size
+        from tasks.noise import make_depth_noise
+
+        make_depth_noise(depth_noise)
+        category = getattr(cls, "category", None)
+        if category is not None:
+            split_size(category.name, split)
+
     @property
     def _default_sensor_configs(self) -> list[CameraConfig]:
         pose = sapien_utils.look_at(eye=[-0.25, 0.45, 0.75], target=[0.2, 0.0, 0.15])

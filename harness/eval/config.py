@@ -91,6 +91,11 @@ class EvalConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float) or not 0 < value < 86_400:
                 raise RunError(f"{name} must be a number of seconds in (0, 86400), got {value!r}")
+        if self.asset is not None and self.split != "test":
+            raise RunError(
+                f"--split {self.split} chooses among the procedural objects, and --asset gives the objects: "
+                "leave --split out with --asset"
+            )
         if self.asset is not None:  # one run, however its directory was typed (relative, ~)
             object.__setattr__(self, "asset", os.path.abspath(os.path.expanduser(self.asset)))
         if self.shard is not None:

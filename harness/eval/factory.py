@@ -126,10 +126,14 @@ def task_class(task: str) -> Any:
 
 
 def check_task_inputs(config: EvalConfig) -> None:
-    """Fail before any output on what would make every episode fail: a broken user asset (or
-    any broken object of a collection: the task checks them all)."""
+    """Fail before any output on what would make every episode fail: a split or depth-noise
+    preset the task does not know, a broken user asset (or any broken object of a collection:
+    the task checks them all)."""
+    cls = task_class(config.task)
+    if hasattr(cls, "check_inputs"):  # apeloop's tasks; a plugin task need not have it
+        cls.check_inputs(config.split, config.depth_noise)
     if config.asset is not None:
-        task_class(config.task).check_asset(config.asset)
+        cls.check_asset(config.asset)
 
 
 def make_task_env(config: EvalConfig) -> Any:

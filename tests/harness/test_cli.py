@@ -24,6 +24,12 @@ from harness.cli import build_parser, main
             "rejects options",
         ),
         (["--task", "OpenDrawer-v2", "--estimator", "oracle", "--workers", "-1"], "workers must be >= 0"),
+        (
+            ["--task", "OpenDrawer-v2", "--estimator", "oracle", "--split", "tset"],
+            "unknown split 'tset'; choose one of",
+        ),
+        (["--task", "OpenDrawer-v2", "--estimator", "oracle", "--depth-noise", "heavy"], "'heavy'"),
+        (["--task", "OpenDrawer-v2", "--estimator", "oracle", "--split", "train", "--asset", "x"], "leave --split out"),
         (["--task", "OpenDrawer-v2", "--estimator", "oracle", "--episodes", "1000000000"], "episodes must lie in"),
     ],
 )
