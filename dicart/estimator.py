@@ -200,6 +200,10 @@ class DICArtEstimator(Estimator):
                 )
             net.eval()
             cfg = ckpt.train
+            if self.steps > cfg.steps:  # it would run T steps and record another number
+                raise DICArtEstimatorError(
+                    f"dicart: steps must be at most {path}'s T = {cfg.steps} reverse steps, got {self.steps}"
+                )
             if self.reverse == "flow" and not cfg.score_clean:
                 raise DICArtEstimatorError(
                     f"dicart: {path} was trained without score_clean, so its predictions at decoded "

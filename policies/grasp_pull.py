@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -125,6 +125,9 @@ class GraspPullPolicy(Policy):
 
     failure_classes = FAILURE_CLASSES
     control_mode = "pd_joint_pos"
+
+    option_fields: ClassVar[type] = PolicyConfig
+    """What ``--policy grasp-pull:key=value`` may set (checked before a run starts)."""
 
     def __init__(self, config: PolicyConfig | None = None, **overrides: Any) -> None:
         self.config = dataclasses.replace(config or PolicyConfig(), **overrides)

@@ -21,6 +21,7 @@ int, float, ``true``/``false`` (any case) or left as strings.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import difflib
 import importlib
 import inspect
@@ -68,11 +69,14 @@ def parse_spec(spec: str) -> tuple[str, dict[str, Any]]:
     return name, options
 
 
-def _option_type(default: Any) -> type | None:
-    """The type an option's default asks for (None: any; a default of None takes anything)."""
+def _option_type(default: Any, annotation: Any = None) -> type | None:
+    """The type an option's default asks for (None: any); a default of None asks for text when
+    the annotation says ``str | None`` (a checkpoint path), else takes anything."""
     for t in (bool, int, float, str):  # bool before int: True is an int too
         if isinstance(default, t):
             return t
+    if default is None and isinstance(annotation, str) and annotation.replace(" ", "") in ("str|None", "None|str"):
+        return str
     return None
 
 
@@ -85,27 +89,41 @@ def _is_a(value: Any, wanted: type) -> bool:
     return isinstance(value, wanted)
 
 
-def check_options(kind: str, name: str, cls: Any, options: dict[str, Any]) -> None:
+def check_options(kind: str, name: str, cls: Any, options: dict[str, Any]) -> dict[str, Any]:
     """Refuse, naming the valid ones, an option the class does not take, and a value whose type
-    differs from its default's (a number for a number, true/false for a flag)."""
+    differs from its default's (a number for a number, true/false for a flag); returns the
+    options with a text option's value kept as text (``coupling=true`` is ``"true"``, for the
+    class to judge), or as given where there is no signature to read."""
     try:
         params = inspect.signature(cls).parameters
     except (TypeError, ValueError):  # no signature to read: the constructor decides
-        return
+        return options
+    keyword = [p for p in params.values() if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+    defaults = {p.name: p.default for p in keyword}
+    annotations = {p.name: p.annotation for p in keyword}
     if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
-        return
-    known = [k for k, p in params.items() if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+        fields = getattr(cls, "option_fields", None)  # a dataclass whose fields the keywords set
+        if not dataclasses.is_dataclass(fields):
+            return options
+        defaults = {f.name: f.default for f in dataclasses.fields(fields)}
+        annotations = {f.name: f.type for f in dataclasses.fields(fields)}
+    known = list(defaults)
+    out = dict(options)
     for key, value in options.items():
         if key not in known:
             close = difflib.get_close_matches(key, known, n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
             takes = f"its options: {', '.join(known)}" if known else "it takes no options"
             raise RegistryError(f"{kind} {name!r} has no option {key!r}{hint}; {takes}")
-        wanted = _option_type(params[key].default)
+        wanted = _option_type(defaults[key], annotations.get(key))
+        if wanted is str and not isinstance(value, str):  # parsed as a number or flag: it was text
+            out[key] = str(value).lower() if isinstance(value, bool) else str(value)
+            continue
         if wanted is not None and not _is_a(value, wanted):
             what = {bool: "true or false", int: "an integer", float: "a number", str: "a string"}[wanted]
             sep = " (options are separated by commas: NAME:key=value,key=value)" if ":" in str(value) else ""
             raise RegistryError(f"{kind} {name!r}: option {key!r} must be {what}, got {value!r}{sep}")
+    return out
 
 
 class Registry(Generic[T]):

@@ -299,7 +299,7 @@ class _Server:
             if not (isinstance(cls, type) and issubclass(cls, Estimator)):
                 raise EstimatorError(f"{path} is a {type(cls).__name__}, not an Estimator class")
             options = dict(header.get("options") or {})
-            check_options("estimator", str(header.get("name") or cls.__name__), cls, options)
+            options = check_options("estimator", str(header.get("name") or cls.__name__), cls, options)
             self.estimator = cls(**options)
             return {"options": resolved_options(self.estimator), "provenance": class_provenance(cls, path)}
         if op == "prepare":

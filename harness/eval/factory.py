@@ -27,7 +27,7 @@ def is_privileged(estimator: Estimator) -> bool:
 def _build(registry: Any, spec: str) -> Any:
     name, options = parse_spec(spec)
     cls = registry.get(name)
-    check_options(registry.kind, name, cls, options)
+    options = check_options(registry.kind, name, cls, options)
     try:
         return cls(**options)
     except TypeError as exc:

@@ -213,6 +213,8 @@ def test_options_and_inputs_it_cannot_use_are_clear_errors(tiny_laptop_model: Pa
             DICArtEstimator(**bad)  # type: ignore[arg-type]
     with pytest.raises(EstimatorError, match=">= 1"):
         DICArtEstimator(hypotheses=0)
+    with pytest.raises(EstimatorError, match=r"steps must be at most .*'s T = \d+ reverse steps, got 100000"):
+        DICArtEstimator(checkpoint=str(tiny_laptop_model), steps=100000).prepare("laptop")
     points = np.tile(np.float32([0.0, 0.0, 1.0]), (64, 1))
     with pytest.raises(EstimatorError, match="is a 'laptop' model"):
         DICArtEstimator(checkpoint=str(tiny_laptop_model)).estimate(_obs("drawer", points))

@@ -21,9 +21,13 @@ from harness.cli import build_parser, main
         (["--task", "OpenDrawer-v2", "--estimator", "oracle", "--policy", "grasp-pul"], "did you mean 'grasp-pull'"),
         (
             ["--task", "OpenDrawer-v2", "--estimator", "oracle", "--policy", "grasp-pull:nope=1"],
-            "rejects options",
+            "'grasp-pull' has no option 'nope'; its options: pregrasp_distance",
         ),
         (["--task", "OpenDrawer-v2", "--estimator", "oracle", "--workers", "-1"], "workers must be >= 0"),
+        (
+            ["--task", "OpenDrawer-v2", "--estimator", "oracle", "--policy", "grasp-pull:look_for_handle=maybe"],
+            "option 'look_for_handle' must be true or false, got 'maybe'",
+        ),
         (
             ["--task", "OpenDrawer-v2", "--estimator", "oracle", "--split", "tset"],
             "unknown split 'tset'; choose one of",

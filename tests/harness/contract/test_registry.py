@@ -3,6 +3,7 @@ entry points and their collisions, did-you-mean."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from importlib import metadata
 from typing import Any
@@ -290,3 +291,46 @@ def test_estimator_specs_through_the_factory() -> None:
         ESTIMATORS.register("oracle", "x:y")
     with pytest.raises(RegistryError, match="malformed spec"):
         make_estimator("noisy-oracle:trans_m")
+
+
+class _Opts:
+    def __init__(self, mode: str = "on", path: str | None = None, n: int = 1, anything: object = None) -> None:
+        pass
+
+
+def test_options_parsed_as_numbers_or_flags_stay_text_where_text_is_asked_for() -> None:
+    from harness.contract.registry import check_options
+
+    got = check_options("estimator", "x", _Opts, {"mode": True, "path": 123, "n": 2, "anything": 1.5})
+    assert got == {"mode": "true", "path": "123", "n": 2, "anything": 1.5}  # the class judges "true"
+    with pytest.raises(RegistryError, match="option 'n' must be an integer, got 'two'"):
+        check_options("estimator", "x", _Opts, {"n": "two"})
+
+
+def test_keyword_options_are_checked_against_the_dataclass_a_class_names() -> None:
+    from harness.contract.registry import check_options
+
+    @dataclasses.dataclass
+    class Fields:
+        reach: float = 0.2
+        careful: bool = True
+
+    class Kw:
+        option_fields = Fields
+
+        def __init__(self, **overrides: object) -> None:
+            pass
+
+    assert check_options("policy", "kw", Kw, {"reach": 1}) == {"reach": 1}
+    with pytest.raises(
+        RegistryError, match=r"'kw' has no option 'rech' \(did you mean 'reach'\?\); its options: reach, careful"
+    ):
+        check_options("policy", "kw", Kw, {"rech": 0.3})
+    with pytest.raises(RegistryError, match="option 'careful' must be true or false, got 'maybe'"):
+        check_options("policy", "kw", Kw, {"careful": "maybe"})
+
+    class Free:
+        def __init__(self, **anything: object) -> None:
+            pass
+
+    assert check_options("policy", "free", Free, {"x": 1}) == {"x": 1}  # nothing to check against
