@@ -222,7 +222,7 @@ def _add_core_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--split", default="test", help="procedural instances: train, val, test, or a family's (varied/test: drawers)"
     )
-    p.add_argument("--depth-noise", default="none")
+    p.add_argument("--depth-noise", default="none", help="sensor model of the depth camera: none or realistic")
     p.add_argument(
         "--viewpoint",
         default="rig",
@@ -234,7 +234,7 @@ def _add_core_commands(sub: argparse._SubParsersAction) -> None:
         help="evaluate on your own URDF directory (PartNet-Mobility layout + apeloop.json), or on a directory of "
         "them (each episode draws one object from its seed; the report breaks results down per object)",
     )
-    p.add_argument("--out", required=True)
+    p.add_argument("--out", required=True, help="the run's directory (created; rerun to resume)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--workers", type=int, default=1, help="worker processes, each watched per episode (0: in-process)")
     p.add_argument(
@@ -292,8 +292,8 @@ def _add_core_commands(sub: argparse._SubParsersAction) -> None:
     )
     p.set_defaults(func=_cmd_merge)
     p = sub.add_parser("report", help="report.md with plots from results (and sweep) directories")
-    p.add_argument("dirs", nargs="+")
-    p.add_argument("--out", default="runs/report")
+    p.add_argument("dirs", nargs="+", help="run directories (apeloop eval --out), and sweep directories")
+    p.add_argument("--out", default="runs/report", help="where report.md and its plots go (default runs/report)")
     p.set_defaults(func=_cmd_report)
     p = sub.add_parser("compare", help="paired comparison of runs on the same seeds (exact McNemar)")
     p.add_argument("dirs", nargs="+", help="the first run is compared with each of the others")
@@ -306,16 +306,24 @@ def _add_core_commands(sub: argparse._SubParsersAction) -> None:
         "and axis (0-30 deg) error, and at 4 levels of all three together, on the same seeds: 19 runs of "
         "--episodes each per task (about 2 minutes a task at 20 episodes on one core); resumable.",
     )
-    p.add_argument("--task", nargs="+", default=["OpenDrawer-v2", "OpenLaptop-v2"], help="tasks to sweep")
-    p.add_argument("--episodes", type=int, default=20, help="episodes per grid point")
-    p.add_argument("--seed", type=int, default=0, help="run seed (the same episodes at every point)")
+    p.add_argument(
+        "--task", nargs="+", default=["OpenDrawer-v2", "OpenLaptop-v2"], help="tasks to sweep (default both)"
+    )
+    p.add_argument("--episodes", type=int, default=20, help="episodes per grid point (default 20)")
+    p.add_argument("--seed", type=int, default=0, help="run seed, the same episodes at every point (default 0)")
     p.add_argument("--workers", type=int, default=0, help="worker processes per run (0: in this process)")
-    p.add_argument("--out", default="runs/sweep", help="output directory (DIR/<task>/<kind>_<level>/, DIR/sweep.json)")
+    p.add_argument(
+        "--out",
+        default="runs/sweep",
+        help="output directory: DIR/<task>/<kind>_<level>/ and DIR/sweep.json (default runs/sweep)",
+    )
     p.set_defaults(func=_cmd_sweep)
     p = sub.add_parser("check", help="regression gate: exit 1 when success drops or errors grow beyond sampling noise")
-    p.add_argument("dir")
-    p.add_argument("--baseline", required=True)
-    p.add_argument("--rel-tol", type=float, default=0.10)
+    p.add_argument("dir", help="the run to gate (apeloop eval --out)")
+    p.add_argument("--baseline", required=True, help="the baseline JSON file (written by --write-baseline)")
+    p.add_argument(
+        "--rel-tol", type=float, default=0.10, help="allowed growth of a median target error (default 0.10, +10 %%)"
+    )
     p.add_argument("--write-baseline", action="store_true", help="write DIR's results as the baseline instead")
     p.set_defaults(func=_cmd_check)
     p = sub.add_parser("list", help="what is registered: tasks, policies, estimators, categories or commands")

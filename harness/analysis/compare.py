@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -49,6 +50,26 @@ def scene_id(run: Run) -> str:
         return f"asset {c['asset']}"
 
 
+DEFAULTS = {"split": "test", "depth_noise": "none", "viewpoint": "rig", "n_points": 1024, "policy": "grasp-pull"}
+"""The configuration a run label leaves unsaid."""
+
+
+def run_label(run: Run) -> str:
+    """The estimator, with what sets its run apart from a default one: ``dicart (asset cabinets,
+    depth_noise realistic)``; the bare estimator for a run on the test split with defaults."""
+    c = config_of(run)
+    said = [f"asset {Path(str(c['asset'])).name}"] if c.get("asset") else []
+    said += [
+        f"{k} {c[k]}" for k, v in DEFAULTS.items() if k in c and c[k] != v and not (k == "split" and c.get("asset"))
+    ]
+    return run.summary.estimator + (f" ({', '.join(said)})" if said else "")
+
+
+def _shown(value: Any) -> str:
+    """A configuration value in a message: ``none`` for an unset one."""
+    return "none" if value is None else repr(value)
+
+
 def _differences(a: Run, b: Run, keys: tuple[str, ...]) -> dict[str, list[Any]]:
     ca, cb = config_of(a), config_of(b)
     return {k: [ca.get(k), cb.get(k)] for k in keys if ca.get(k) != cb.get(k)}
@@ -69,7 +90,7 @@ def compare_pair(a: Run, b: Run) -> dict[str, Any]:
         raise CompareError(f"{a.path} and {b.path} share no seeds")
     other = [x for x in seeds if sa[x].instance != sb[x].instance]
     if other:
-        diff = "; ".join(f"{k} {u!r} against {v!r}" for k, (u, v) in _differences(a, b, SCENE_KEYS).items())
+        diff = "; ".join(f"{k} {_shown(u)} against {_shown(v)}" for k, (u, v) in _differences(a, b, SCENE_KEYS).items())
         raise CompareError(
             f"{a.path} and {b.path} are not the same episodes: seed {other[0]} shows {sa[other[0]].instance!r} "
             f"in one and {sb[other[0]].instance!r} in the other ({len(other)} of {len(seeds)} shared seeds differ"
@@ -138,7 +159,9 @@ def to_markdown(result: dict[str, Any]) -> str:
     lines += ["", f"Objects: {', '.join(scenes)}."] if scenes else []
     for p in result["pairs"]:
         for k, (u, v) in p.get("differs", {}).items():
-            lines.append(f"- {p['a']['estimator']} and {p['b']['estimator']} differ in {k}: {u!r} against {v!r}")
+            lines.append(
+                f"- {p['a']['estimator']} and {p['b']['estimator']} differ in {k}: {_shown(u)} against {_shown(v)}"
+            )
     rc = result.get("rank_correlation_error_vs_success")
     if rc:
         lines += ["", "Rank correlation (Spearman) across runs between median target-part error and success rate:", ""]

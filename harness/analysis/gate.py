@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from harness.analysis.compare import scene_id, scene_of
+from harness.analysis.compare import SENSING_KEYS, config_of, scene_id, scene_of
 from harness.eval.config import HarnessError
 from harness.eval.records import Run
 from harness.metrics.stats import bootstrap_median_ci, wilson_interval
@@ -51,6 +51,8 @@ class Baseline:
     median_target_errors: dict[str, float]
     objects: str | None = None
     """The run's objects (:func:`~harness.analysis.compare.scene_id`); None in older baselines."""
+    sensing: dict[str, Any] | None = None
+    """Its depth noise, viewpoint, points and policy; None in older baselines."""
 
     @classmethod
     def from_dict(cls, d: Any, where: str = "baseline") -> Baseline:
@@ -73,9 +75,11 @@ class Baseline:
             isinstance(v, int | float) and not isinstance(v, bool) for v in errors.values()
         ):
             raise GateError(f"{where}: median_target_errors must map metric names to numbers, got {errors!r}")
-        objects = d.get("objects")
+        objects, sensing = d.get("objects"), d.get("sensing")
         if objects is not None and not isinstance(objects, str):
             raise GateError(f"{where}: objects must be a string, got {objects!r}")
+        if sensing is not None and not isinstance(sensing, dict):
+            raise GateError(f"{where}: sensing must be an object, got {sensing!r}")
         return cls(
             str(d["task"]),
             str(d["estimator"]),
@@ -84,6 +88,7 @@ class Baseline:
             float(rate),
             dict(errors),
             objects,
+            sensing,
         )
 
 
@@ -110,7 +115,14 @@ def make_baseline(run: Run) -> dict[str, Any]:
         "success_rate": run.summary.success_rate,
         "median_target_errors": {k: run.median_target_error(k) for k in GATED_ERRORS},
         "objects": scene_id(run),
+        "sensing": _sensing(run),
     }
+
+
+def _sensing(run: Run) -> dict[str, Any]:
+    """What the run's estimator saw and its robot did on its objects (the config's keys)."""
+    c = config_of(run)
+    return {k: c.get(k) for k in SENSING_KEYS}
 
 
 def check(run: Run, baseline: Baseline, rel_tol: float = 0.10) -> list[Violation]:
@@ -124,6 +136,13 @@ def check(run: Run, baseline: Baseline, rel_tol: float = 0.10) -> list[Violation
         raise GateError(
             f"baseline is for other objects ({baseline.objects}), the run shows {scene_id(run)} ({scene_of(run)}); "
             "write a baseline from a run on these objects"
+        )
+    if baseline.sensing is not None and baseline.sensing != _sensing(run):
+        changed = {k: [baseline.sensing.get(k), v] for k, v in _sensing(run).items() if baseline.sensing.get(k) != v}
+        raise GateError(
+            "baseline was written under other sensing ("
+            + ", ".join(f"{k} {u!r} -> {v!r}" for k, (u, v) in changed.items())
+            + "); write a baseline from a run of this setting"
         )
     out: list[Violation] = []
     n, wins = run.summary.episodes, run.summary.successes

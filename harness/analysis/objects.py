@@ -12,6 +12,7 @@ import math
 from collections import Counter
 from typing import Any
 
+from harness.analysis.compare import run_label
 from harness.eval.records import EpisodeRecord, Run
 from harness.metrics.stats import summarize, wilson_interval
 
@@ -90,7 +91,7 @@ def objects_markdown(runs: list[Run]) -> list[str]:
             lo, hi = row["ci95"]
             failures = ", ".join(f"{c} {n}" for c, n in row["failures"].items()) or "-"
             md.append(
-                f"| {run.summary.task} | {run.summary.estimator} | {row['object']} | {row['episodes']} | "
+                f"| {run.summary.task} | {run_label(run)} | {row['object']} | {row['episodes']} | "
                 f"{row['success_rate']:.3f} | {lo:.3f}-{hi:.3f} | {failures} | "
                 f"{_fmt(row['rotation_error_deg'])} | {_fmt(row['translation_error_m'])} |"
             )

@@ -12,12 +12,18 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from harness.analysis.compare import CompareError, compare_runs, scene_of, to_markdown
+from harness.analysis.compare import CompareError, compare_runs, run_label, scene_of, to_markdown
 from harness.analysis.objects import objects_markdown
 from harness.analysis.sweep import ERROR_OF_KIND, predict_success
 from harness.eval.records import Run, load_run, read_json
 
 VIS_BINS = ((0.0, 0.4), (0.4, 0.8), (0.8, 1.0001))
+
+
+def _failure_counts(counts: Any) -> str:
+    """Failure classes as ``missed_grasp 2, timeout 1`` (most first; ``-`` for none)."""
+    items = sorted(dict(counts or {}).items(), key=lambda kv: (-kv[1], kv[0]))
+    return ", ".join(f"{k} {v}" for k, v in items) or "-"
 
 
 def _fmt(x: float | None) -> str:
@@ -43,7 +49,9 @@ def _success_plot(runs: list[Run], out: Path) -> str:
         capsize=4,
         color=["C0" if "Drawer" in r.summary.task else "C1" for r in runs],
     )
-    ax.set_xticks(range(len(runs)), [r.label.replace(" / ", "\n") for r in runs], rotation=60, ha="right", fontsize=7)
+    ax.set_xticks(
+        range(len(runs)), [f"{r.summary.task}\n{run_label(r)}" for r in runs], rotation=60, ha="right", fontsize=7
+    )
     ax.set_ylabel("success rate (Wilson 95 %)")
     ax.set_ylim(0, 1.05)
     return _save(fig, out / "success.png")
@@ -61,7 +69,7 @@ def _error_plots(runs: list[Run], out: Path) -> list[str]:
                 for p in parts:
                     vals = [getattr(e.errors.parts[p], key) for e in r.records if e.errors and p in e.errors.parts]
                     data.append(vals or [math.nan])
-                    labels.append(f"{r.summary.estimator}\n{p}")
+                    labels.append(f"{run_label(r)}\n{p}")
             ax.boxplot(data, showfliers=False)
             ax.set_xticks(range(1, len(labels) + 1), labels, rotation=70, fontsize=6)
             ax.set_ylabel(f"{key.split('_')[0]} error ({unit})")
@@ -81,7 +89,7 @@ def _success_vs_error(runs: list[Run], out: Path) -> list[str]:
                 xs = np.array(r.target_errors(key))
                 ys = np.array([1.0 if e.success else 0.0 for e in r.records]) + rng.uniform(-0.08, 0.08, len(xs))
                 ok = np.isfinite(xs)
-                ax.scatter(np.maximum(xs[ok], 1e-4), ys[ok], s=8, alpha=0.6, label=r.summary.estimator, color=f"C{i}")
+                ax.scatter(np.maximum(xs[ok], 1e-4), ys[ok], s=8, alpha=0.6, label=run_label(r), color=f"C{i}")
             ax.set_xscale("log")
             ax.set_yticks([0, 1], ["failed", "opened"])
             ax.set_xlabel(f"target {key}")
@@ -99,7 +107,9 @@ def _failures(runs: list[Run], out: Path) -> str:
         vals = np.array([r.summary.failures.get(c, 0) / max(r.summary.episodes, 1) for r in runs])
         ax.bar(range(len(runs)), vals, bottom=bottom, label=c, color=f"C{i}")
         bottom += vals
-    ax.set_xticks(range(len(runs)), [r.label.replace(" / ", "\n") for r in runs], rotation=60, ha="right", fontsize=7)
+    ax.set_xticks(
+        range(len(runs)), [f"{r.summary.task}\n{run_label(r)}" for r in runs], rotation=60, ha="right", fontsize=7
+    )
     ax.set_ylabel("share of episodes")
     if classes:
         ax.legend(fontsize=7)
@@ -135,7 +145,7 @@ def _tolerance(sweeps: dict[str, Any], runs: list[Run], out: Path) -> tuple[list
             for r in (r for r in runs if r.summary.task == task):
                 e = r.median_target_error(ERROR_OF_KIND[kind])
                 if math.isfinite(e) and e <= xs[-1] * 1.5 and not r.summary.estimator.startswith("noisy-oracle"):
-                    ax.scatter([e], [r.summary.success_rate], marker="*", s=90, label=r.summary.estimator)
+                    ax.scatter([e], [r.summary.success_rate], marker="*", s=90, label=run_label(r))
             ax.set_xlabel(f"injected {kind}")
             ax.set_ylabel("success rate")
             ax.set_ylim(-0.02, 1.05)
@@ -146,7 +156,7 @@ def _tolerance(sweeps: dict[str, Any], runs: list[Run], out: Path) -> tuple[list
         lines.append(f"- {task}, all three together (rot_deg, trans_m, axis_deg): {comb}")
         for r in (r for r in runs if r.summary.task == task):
             lines.append(
-                f"- {task} / {r.summary.estimator}: predicted {predict_success(curves, r):.2f}, measured {r.summary.success_rate:.2f}"
+                f"- {task} / {run_label(r)}: predicted {predict_success(curves, r):.2f}, measured {r.summary.success_rate:.2f}"
             )
     return names, lines
 
@@ -161,7 +171,7 @@ def write_report(run_dirs: list[Path], out: Path, sweep_dirs: list[Path] | None 
     md = [
         "# apeloop report",
         "",
-        f"{len(runs)} runs. Every number below is read from the runs' results files.",
+        f"{len(runs)} run{'s' * (len(runs) != 1)}. Every number below is read from the runs' results files.",
         "",
         *[f"- note: {line}" for r in runs for line in r.notes],
         *([""] if any(r.notes for r in runs) else []),
@@ -173,7 +183,7 @@ def write_report(run_dirs: list[Path], out: Path, sweep_dirs: list[Path] | None 
     for r in runs:
         s = r.summary
         md.append(
-            f"| {s.task} | {scene_of(r)} | {s.estimator} | {s.episodes} | {s.success_rate:.3f} | {s.success_ci95[0]:.3f}-{s.success_ci95[1]:.3f} | "
+            f"| {s.task} | {scene_of(r)} | {run_label(r)} | {s.episodes} | {s.success_rate:.3f} | {s.success_ci95[0]:.3f}-{s.success_ci95[1]:.3f} | "
             f"{s.estimator_failures} | {s.all_parts_5deg_5cm:.2f} | {s.timing['estimate_s']:.4f} | {s.timing['episode_s']:.3f} |"
         )
     md += [
@@ -192,7 +202,7 @@ def write_report(run_dirs: list[Path], out: Path, sweep_dirs: list[Path] | None 
         for p, v in r.summary.per_part.items():
             rot, tra = v["rotation_error_deg"], v["translation_error_m"]
             md.append(
-                f"| {r.summary.task} | {r.summary.estimator} | {p} | {_fmt(rot.median)} | {_fmt(tra.median)} | {rot.failed} |"
+                f"| {r.summary.task} | {run_label(r)} | {p} | {_fmt(rot.median)} | {_fmt(tra.median)} | {rot.failed} |"
             )
     md += [
         "",
@@ -202,7 +212,7 @@ def write_report(run_dirs: list[Path], out: Path, sweep_dirs: list[Path] | None 
     for r in runs:
         for j, v in r.summary.per_joint.items():
             md.append(
-                f"| {r.summary.task} | {r.summary.estimator} | {j} | {_fmt(v['axis_angle_error_deg'].median)} | {_fmt(v['axis_distance_error_m'].median)} | {_fmt(v['state_error'].median)} |"
+                f"| {r.summary.task} | {run_label(r)} | {j} | {_fmt(v['axis_angle_error_deg'].median)} | {_fmt(v['axis_distance_error_m'].median)} | {_fmt(v['state_error'].median)} |"
             )
     md += [""] + [f"![errors]({n})" for n in _error_plots(runs, out)]
     md += [
@@ -222,7 +232,7 @@ def write_report(run_dirs: list[Path], out: Path, sweep_dirs: list[Path] | None 
         "| task | estimator | failures |",
         "|---|---|---|",
     ]
-    md += [f"| {r.summary.task} | {r.summary.estimator} | {r.summary.failures or '-'} |" for r in runs]
+    md += [f"| {r.summary.task} | {run_label(r)} | {_failure_counts(r.summary.failures)} |" for r in runs]
     md += [
         "",
         "## Success by visible ratio of the target part",
@@ -235,7 +245,7 @@ def write_report(run_dirs: list[Path], out: Path, sweep_dirs: list[Path] | None 
             ("n/a" if b["success_rate"] is None else f"{b['success_rate']:.2f} (n={b['episodes']})")
             for b in visibility_breakdown(r)
         ]
-        md.append(f"| {r.summary.task} | {r.summary.estimator} | " + " | ".join(cells) + " |")
+        md.append(f"| {r.summary.task} | {run_label(r)} | " + " | ".join(cells) + " |")
     md += [
         "",
         "## Timing (medians, s)",
@@ -244,7 +254,7 @@ def write_report(run_dirs: list[Path], out: Path, sweep_dirs: list[Path] | None 
         "|---|---|---|---|---|---|",
     ]
     md += [
-        f"| {r.summary.task} | {r.summary.estimator} | "
+        f"| {r.summary.task} | {run_label(r)} | "
         + " | ".join(f"{r.summary.timing[k]:.4f}" for k in ("estimate_s", "policy_s", "sim_s", "episode_s"))
         + " |"
         for r in runs

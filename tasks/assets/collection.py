@@ -60,7 +60,8 @@ def collection_members(path: str | os.PathLike[str]) -> list[Path]:
             f" and {len(unmapped) - 10} more" if len(unmapped) > 10 else ""
         )
         raise UrdfError(
-            f"{d}: {len(unmapped)} of its {len(members)} objects have no {MAPPING_FILE} ({names}); "
+            f"{d}: {len(unmapped)} of its {len(members)} objects {'has' if len(unmapped) == 1 else 'have'} "
+            f"no {MAPPING_FILE} ({names}); "
             f"write each one's with `apeloop asset import {unmapped[0]}`"
         )
     return members

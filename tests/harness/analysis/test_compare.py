@@ -9,7 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness.analysis.compare import CompareError, compare_pair, compare_runs, error_success_correlation, to_markdown
+from harness.analysis.compare import (
+    CompareError,
+    compare_pair,
+    compare_runs,
+    error_success_correlation,
+    run_label,
+    to_markdown,
+)
 from harness.eval.config import EvalConfig
 from harness.eval.records import EpisodeRecord, Run
 from harness.eval.summary import summarize_run
@@ -203,13 +210,18 @@ def test_runs_on_other_objects_are_not_paired_and_sensing_differences_are_said()
     real = _scene_run("dicart", {0: "urdf/10211", 1: "urdf/9960"}, asset="/data/laptops")
     with pytest.raises(
         CompareError,
-        match=r"not the same episodes: seed 0 shows 'laptop/test/3' in one and 'urdf/10211'.*2 of 2 shared seeds differ; asset None against '/data/laptops'",
+        match=r"not the same episodes: seed 0 shows 'laptop/test/3' in one and 'urdf/10211'.*2 of 2 shared seeds differ; asset none against '/data/laptops'",
     ):
         compare_pair(procedural, real)
     noisy = _scene_run("dicart", {0: "laptop/test/3", 1: "laptop/test/7"}, depth_noise="realistic")
     out = compare_pair(procedural, noisy)  # the same objects, another sensor: paired, and said
     assert out["paired_episodes"] == 2 and out["differs"] == {"depth_noise": ["none", "realistic"]}
     assert out["scene"] == "split test"
+    assert [run_label(r) for r in (procedural, real, noisy)] == [
+        "dicart",
+        "dicart (asset laptops)",
+        "dicart (depth_noise realistic)",
+    ]
     md = to_markdown(compare_runs([procedural, noisy]))
     assert (
         "Objects: split test." in md and "- dicart and dicart differ in depth_noise: 'none' against 'realistic'" in md

@@ -299,6 +299,20 @@ def test_a_baseline_of_other_objects_is_refused(tmp_path: Path) -> None:
         Baseline.from_dict({**make_baseline(run), "objects": 3})
 
 
+def test_a_baseline_of_other_sensing_is_refused() -> None:
+    clean = _run([True] * 3)
+    config = {"depth_noise": "none", "viewpoint": "rig", "n_points": 1024, "policy": "grasp-pull"}
+    clean = dataclasses.replace(clean, summary=dataclasses.replace(clean.summary, provenance={"config": config}))
+    base = Baseline.from_dict(make_baseline(clean))
+    assert base.sensing == config and check(clean, base) == []
+    noisy_config = {**config, "depth_noise": "realistic"}
+    noisy = dataclasses.replace(clean, summary=dataclasses.replace(clean.summary, provenance={"config": noisy_config}))
+    with pytest.raises(GateError, match="other sensing \\(depth_noise 'none' -> 'realistic'\\)"):
+        check(noisy, base)
+    with pytest.raises(GateError, match="sensing must be an object"):
+        Baseline.from_dict({**make_baseline(clean), "sensing": "clean"})
+
+
 # --- writing a baseline, and the command line -------------------------------------------------------
 
 
@@ -315,6 +329,7 @@ def test_make_baseline_describes_the_run_and_the_run_passes_it() -> None:
         "success_rate": 0.75,
         "median_target_errors": {"rotation_error_deg": 2.5, "translation_error_m": 0.025, "axis_angle_error_deg": 0.35},
         "objects": "split test",
+        "sensing": {"depth_noise": None, "viewpoint": None, "n_points": None, "policy": None},
     }
     assert b["median_target_errors"] == {k: run.median_target_error(k) for k in KEYS}
     assert check(run, Baseline.from_dict(json.loads(json.dumps(b)))) == []
