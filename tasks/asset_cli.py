@@ -88,6 +88,18 @@ def _cmd_import(args: argparse.Namespace) -> int:
     from tasks.assets.partnet import import_asset
     from tasks.assets.urdf import load_urdf_asset
 
+    objects = sorted(p.parent for p in Path(args.dir).glob("*/mobility.urdf"))
+    if not (Path(args.dir) / "mobility.urdf").exists() and objects:  # a collection: each of its objects
+        if args.out is not None:
+            raise TaskError("--out names one mapping file; a collection's objects each keep theirs")
+        todo = [d for d in objects if args.force or not (d / MAPPING_FILE).exists()]
+        print(f"{args.dir}: {len(objects)} objects, {len(objects) - len(todo)} already mapped (--force redoes them)")
+        for d in todo:
+            path, _, warnings = import_asset(d, args.category, None, args.force)
+            print(f"wrote {path}")
+            for w in warnings:
+                print(f"warning: {d.name}: {w}")
+        return _cmd_check(args)
     path, _, warnings = import_asset(args.dir, args.category, args.out, args.force)
     print(f"wrote {path}")
     asset = load_urdf_asset(args.dir, path)
@@ -134,7 +146,11 @@ def register(subparsers: Any) -> None:
         "PartNet-Mobility object, write it, print each part and check it as the task would load it "
         "(exit status 1 when the task refuses it; the mapping is written all the same).",
     )
-    q.add_argument("dir", help="the object's directory (mobility.urdf, semantics.txt, mobility_v2.json, meta.json)")
+    q.add_argument(
+        "dir",
+        help="the object's directory (mobility.urdf, semantics.txt, mobility_v2.json, meta.json), or a "
+        "collection's: each object in it without an apeloop.json is imported",
+    )
     q.add_argument("--category", default=None, help="laptop or drawer (default: from meta.json's model_cat)")
     q.add_argument("--out", default=None, help=f"where to write the mapping (default DIR/{MAPPING_FILE})")
     q.add_argument("--force", action="store_true", help="overwrite an existing mapping")

@@ -88,7 +88,7 @@ def _check_object_dir(d: Path) -> None:
         shown = ", ".join(inner[:4]) + (", ..." if len(inner) > 4 else "")
         raise UrdfError(
             f"{d}: a directory of {len(inner)} objects ({shown}), not one object; import each "
-            f"(apeloop asset import {d / inner[0]}), then evaluate on the collection with --asset {d}"
+            f"(`apeloop asset import {d}` imports them all), then evaluate on the collection with --asset {d}"
         )
     raise UrdfError(
         f"{d}: no mobility.urdf here; a PartNet-Mobility object's directory holds mobility.urdf, "

@@ -17,6 +17,7 @@ from tasks import cli
 from tasks.assets.collection import collection_members, is_collection, load_user_assets
 from tasks.assets.splits import SPLIT_SIZE
 from tasks.assets.urdf import UrdfError
+from tasks.errors import TaskError
 from tasks.open_laptop import OpenLaptopEnv
 from tasks.placement import OBJECT_STREAM, episode_instance, episode_object, seeded_rng
 from tests.tasks.assets.partnet_fixture import write_laptop
@@ -180,3 +181,19 @@ def test_a_collection_is_refused_by_eval_before_anything_is_written(
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and str(root / "b_broken") in err[0] and "lid.obj does not exist" in err[0]
     assert not out.exists()
+
+
+def test_asset_import_of_a_collection_imports_each_object_without_a_mapping(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    root = tmp_path / "raw"
+    write_laptop(root / "l1")
+    write_laptop(root / "l2")
+    assert _run(["asset", "import", str(root)]) == 0
+    out = capsys.readouterr().out
+    assert "2 objects, 0 already mapped" in out and "OpenLaptop-v2 accepts it" in out
+    assert (root / "l1" / "apeloop.json").exists() and (root / "l2" / "apeloop.json").exists()
+    assert _run(["asset", "import", str(root)]) == 0  # again: nothing to do, the same check
+    assert "2 objects, 2 already mapped" in capsys.readouterr().out
+    with pytest.raises(TaskError, match=r"a collection.s objects each keep theirs"):
+        _run(["asset", "import", str(root), "--out", str(tmp_path / "m.json")])

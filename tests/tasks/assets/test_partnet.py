@@ -311,7 +311,10 @@ def test_what_is_not_one_object_s_directory_is_said_for_what_it_is(tmp_path: Pat
         infer_mapping(tmp_path / "laptop")
     write_laptop(tmp_path / "set" / "a")
     write_laptop(tmp_path / "set" / "b")
-    with pytest.raises(UrdfError, match=r"a directory of 2 objects \(a, b\), not one object; import each .*set/a\)"):
+    with pytest.raises(
+        UrdfError,
+        match=r"a directory of 2 objects \(a, b\), not one object; import each \(`apeloop asset import .*set` imports",
+    ):
         infer_mapping(tmp_path / "set")
     (tmp_path / "empty").mkdir()
     with pytest.raises(UrdfError, match=r"empty: no mobility\.urdf here"):
