@@ -131,4 +131,4 @@ def test_a_run_over_a_collection_resumes_and_reports_per_object(tmp_path: Path) 
     section = text.split("## Success per object", 1)[1].split("\n## ", 1)[0]
     for name in ("a", "b"):
         n = sum(r.instance == f"urdf/{name}" for r in run.records)
-        assert f"| {TASK} | oracle | urdf/{name} | {n} |" in section
+        assert f"| {TASK} | oracle (asset set) | urdf/{name} | {n} |" in section
