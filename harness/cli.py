@@ -148,7 +148,10 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from harness.analysis.sweep import run_sweep
+    from harness.eval.config import RunError
 
+    if args.asset is not None and len(args.task) != 1:
+        raise RunError("--asset holds objects of one category: give the one --task that opens them")
     for task in args.task:
         run_sweep(
             task,
@@ -157,6 +160,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             args.seed,
             workers=args.workers,
             on_point=lambda n, e: print(f"{n}: {e['success_rate']:.2f}", flush=True),
+            asset=args.asset,
         )
     print(f"wrote {args.out}/sweep.json")
     return 0
@@ -312,6 +316,7 @@ def _add_core_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--episodes", type=int, default=20, help="episodes per grid point (default 20)")
     p.add_argument("--seed", type=int, default=0, help="run seed, the same episodes at every point (default 0)")
     p.add_argument("--workers", type=int, default=0, help="worker processes per run (0: in this process)")
+    p.add_argument("--asset", default=None, help="sweep on these user objects (an object or a collection; one --task)")
     p.add_argument(
         "--out",
         default="runs/sweep",

@@ -155,11 +155,8 @@ def _tolerance(sweeps: dict[str, Any], runs: list[Run], out: Path) -> tuple[list
         comb = ", ".join(f"{tuple(p['level'])}: {p['success_rate']:.2f}" for p in curves["combined"])
         lines.append(f"- {task}, all three together (rot_deg, trans_m, axis_deg): {comb}")
         for r in (r for r in runs if r.summary.task == task):
-            caveat = (
-                ""
-                if scene_of(r) == "split test"
-                else " (the curves are of the procedural test split, not these objects)"
-            )
+            swept = f"asset {data['asset']}" if data.get("asset") else "split test"
+            caveat = "" if scene_of(r) == swept else f" (the curves are of {swept}, not of this run's objects)"
             lines.append(
                 f"- {task} / {run_label(r)}: predicted {predict_success(curves, r):.2f}, "
                 f"measured {r.summary.success_rate:.2f}{caveat}"

@@ -40,13 +40,15 @@ def run_sweep(
     levels: dict[str, list[float]] | None = None,
     workers: int = 0,
     on_point: Callable[[str, dict[str, Any]], None] | None = None,
+    asset: str | None = None,
 ) -> dict[str, Any]:
-    """Run (or resume) the sweep for ``task`` into ``out``; returns and writes its curves."""
+    """Run (or resume) the sweep for ``task`` into ``out``; returns and writes its curves (on the
+    procedural test split, or on the user objects of ``asset``)."""
     levels = levels or DEFAULT_LEVELS
     curves: dict[str, list[dict[str, Any]]] = {}
 
     def point(name: str, spec: str, level: Any) -> dict[str, Any]:
-        summary = run_eval(EvalConfig(task, spec, episodes, seed), out / task / name, workers=workers)
+        summary = run_eval(EvalConfig(task, spec, episodes, seed, asset=asset), out / task / name, workers=workers)
         entry = {
             "level": level,
             "estimator": spec,
@@ -67,6 +69,8 @@ def run_sweep(
     path = out / "sweep.json"
     data = read_json(path) if path.exists() else {}
     data[task] = {"episodes": episodes, "seed": seed, "curves": curves}
+    if asset is not None:  # older sweep files have no key: the procedural test split
+        data[task]["asset"] = EvalConfig(task, "oracle", asset=asset).asset
     write_json_atomic(path, data)
     return data[task]
 

@@ -95,3 +95,16 @@ def test_rerun_recordings_hold_the_scene(runs: dict[str, Path]) -> None:
         b"plots/progress",
     ):
         assert entity in blob
+
+
+def test_a_sweep_on_user_objects_records_them(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from tests.tasks.user_asset import write_asset
+
+    asset = write_asset(tmp_path / "notebook")
+    levels = {"rot_deg": [0.0], "trans_m": [0.0], "axis_deg": [0.0]}
+    data = run_sweep("OpenLaptop-v2", tmp_path / "sweep", episodes=1, levels=levels, asset=str(asset))
+    assert data["asset"] == str(asset)
+    run = load_run(tmp_path / "sweep" / "OpenLaptop-v2" / "rot_deg_0")
+    assert run.records[0].instance == "urdf/notebook"
+    assert main(["sweep", "--asset", str(asset), "--out", str(tmp_path / "x")]) == 2  # two tasks, one category
+    assert "give the one --task that opens them" in capsys.readouterr().err
