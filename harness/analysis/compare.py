@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from harness.eval.assets import read_fingerprint
 from harness.eval.config import HarnessError
 from harness.eval.records import Run
 from harness.metrics.stats import mcnemar_exact, spearman
@@ -45,9 +45,10 @@ def scene_id(run: Run) -> str:
     if not c.get("asset"):
         return f"split {c.get('split', 'test')}"
     try:
-        return f"objects {json.loads((run.path / 'asset.json').read_text())['sha256']}"
-    except (OSError, ValueError, KeyError, TypeError):
-        return f"asset {c['asset']}"
+        fingerprint = read_fingerprint(run.path)
+    except ValueError:  # a malformed one: the path, as for a run written before it
+        fingerprint = None
+    return f"objects {fingerprint['sha256']}" if fingerprint and "sha256" in fingerprint else f"asset {c['asset']}"
 
 
 DEFAULTS = {"split": "test", "depth_noise": "none", "viewpoint": "rig", "n_points": 1024, "policy": "grasp-pull"}

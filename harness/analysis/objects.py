@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from collections.abc import Mapping
 from typing import Any
 
 from harness.analysis.compare import run_label
@@ -71,6 +72,11 @@ def _fmt(x: float | None) -> str:
     return "n/a" if x is None else ("inf" if x == math.inf else f"{x:.4g}")
 
 
+def failure_words(counts: Mapping[str, int]) -> str:
+    """Failure classes in the given order as ``missed_grasp 2, timeout 1`` (``-`` for none)."""
+    return ", ".join(f"{c} {n}" for c, n in counts.items()) or "-"
+
+
 def objects_markdown(runs: list[Run]) -> list[str]:
     """The report's section on the runs that :func:`spans_user_objects`; empty when none does."""
     chosen = [r for r in runs if spans_user_objects(r)]
@@ -89,7 +95,7 @@ def objects_markdown(runs: list[Run]) -> list[str]:
     for run in chosen:
         for row in object_breakdown(run):
             lo, hi = row["ci95"]
-            failures = ", ".join(f"{c} {n}" for c, n in row["failures"].items()) or "-"
+            failures = failure_words(row["failures"])
             md.append(
                 f"| {run.summary.task} | {run_label(run)} | {row['object']} | {row['episodes']} | "
                 f"{row['success_rate']:.3f} | {lo:.3f}-{hi:.3f} | {failures} | "

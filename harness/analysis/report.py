@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from harness.analysis.compare import CompareError, compare_runs, run_label, scene_of, to_markdown
-from harness.analysis.objects import objects_markdown
+from harness.analysis.objects import failure_words, objects_markdown
 from harness.analysis.sweep import ERROR_OF_KIND, predict_success
 from harness.eval.records import Run, load_run, read_json
 
@@ -21,9 +21,8 @@ VIS_BINS = ((0.0, 0.4), (0.4, 0.8), (0.8, 1.0001))
 
 
 def _failure_counts(counts: Any) -> str:
-    """Failure classes as ``missed_grasp 2, timeout 1`` (most first; ``-`` for none)."""
-    items = sorted(dict(counts or {}).items(), key=lambda kv: (-kv[1], kv[0]))
-    return ", ".join(f"{k} {v}" for k, v in items) or "-"
+    """Failure classes as ``missed_grasp 2, timeout 1``, most first (``-`` for none)."""
+    return failure_words(dict(sorted(dict(counts or {}).items(), key=lambda kv: (-kv[1], kv[0]))))
 
 
 def _fmt(x: float | None) -> str:

@@ -7,7 +7,6 @@ recorded ones."""
 from __future__ import annotations
 
 import hashlib
-import json
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +30,18 @@ def asset_fingerprint(asset: str | Path) -> dict[str, Any]:
     return {"path": str(root), "objects": objects, "sha256": digest.hexdigest()}
 
 
+def read_fingerprint(run_dir: Path) -> dict[str, Any] | None:
+    """A run directory's :data:`ASSET_FILE` (None where it has none; a malformed one is a
+    :class:`~harness.eval.records.ResultsError` naming it)."""
+    from harness.eval.records import read_json
+
+    path = Path(run_dir) / ASSET_FILE
+    if not path.exists():
+        return None
+    d = read_json(path)
+    return d if isinstance(d, dict) else None
+
+
 def check_asset_unchanged(out: Path, config: EvalConfig, has_records: bool) -> dict[str, Any] | None:
     """Refuse to add episodes to ``out`` when its objects changed since its episodes were
     recorded (moving the directory is fine); returns the fingerprint to keep as
@@ -38,9 +49,8 @@ def check_asset_unchanged(out: Path, config: EvalConfig, has_records: bool) -> d
     if config.asset is None:
         return None
     now = asset_fingerprint(config.asset)
-    path = out / ASSET_FILE
-    if has_records and path.exists():
-        old = json.loads(path.read_text())
+    old = read_fingerprint(out) if has_records else None
+    if old is not None:
         if old.get("objects") != now["objects"]:
             added = sorted(set(now["objects"]) - set(old.get("objects") or []))
             gone = sorted(set(old.get("objects") or []) - set(now["objects"]))

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from harness.contract.errors import ApeloopError
-from harness.eval.assets import ASSET_FILE
+from harness.eval.assets import ASSET_FILE, read_fingerprint
 from harness.eval.config import EvalConfig, RunError, Shard, episode_seeds, run_seeds
 from harness.eval.records import SCHEMA_VERSION, EpisodeRecord, RunSummary, read_json, scan_records
 from harness.eval.runner import ATTEMPTS, write_json_atomic
@@ -162,10 +162,8 @@ def _differences(a: Any, b: Any) -> str:
 
 def _objects(path: Path) -> tuple[Any, Any] | None:
     """The objects and hash of a shard's ``asset.json`` (None without one)."""
-    if not (path / ASSET_FILE).exists():
-        return None
-    d = read_json(path / ASSET_FILE)  # a malformed one is an error naming it
-    return (d.get("objects"), d.get("sha256")) if isinstance(d, dict) else None
+    d = read_fingerprint(path)  # a malformed one is an error naming it
+    return None if d is None else (d.get("objects"), d.get("sha256"))
 
 
 def _check_one_run(shards: Sequence[ShardDir]) -> None:
@@ -307,8 +305,8 @@ def _write(
         staging.mkdir()
         write_json_atomic(staging / "config.json", config.to_dict())
         write_json_atomic(staging / "estimator.json", shards[0].estimator_options)
-        if (shards[0].path / ASSET_FILE).exists():
-            write_json_atomic(staging / ASSET_FILE, read_json(shards[0].path / ASSET_FILE))
+        if (fingerprint := read_fingerprint(shards[0].path)) is not None:
+            write_json_atomic(staging / ASSET_FILE, fingerprint)
         _write_jsonl_atomic(staging / "episodes.jsonl", [r.to_dict() for r in records])
         order = {seed: i for i, seed in enumerate(run_seeds(config))}
         attempts = sorted((a for s in shards for a in s.attempts), key=lambda a: order[a["seed"]])  # stable
