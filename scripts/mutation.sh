@@ -26,10 +26,7 @@ MUTMUT=.venv/bin/mutmut
 JOBS=${MUTATION_JOBS:-2}
 LIMIT=${MUTATION_TIMEOUT:-1800}
 
-if ! "$PY" -c "import mutmut" 2>/dev/null || [ ! -x "$MUTMUT" ]; then
-    echo "installing mutmut>=3 into .venv"
-    .venv/bin/pip install -q "mutmut>=3" || { echo "cannot install mutmut" >&2; exit 1; }
-fi
+bash scripts/setup.sh  # mutmut is a locked package of requirements.lock, like the test tools
 
 # One thread per BLAS/OpenMP pool: mutmut forks a worker per mutant from a process that has imported
 # torch, and a forked OpenMP pool can hang; it is also kinder to a shared machine.

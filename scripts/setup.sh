@@ -41,26 +41,39 @@ else
   log "no Vulkan driver and no apt-get: install a Vulkan driver (Mesa >= 24.3 lavapipe) by hand"; exit 1
 fi
 
-# --- Python environment
+# --- Python environment: exactly requirements.lock (every package, its version and its hashes),
+# then apeloop itself, editable, with no dependency resolution of its own.
 PY=${PYTHON:-python3}
+if ! "$PY" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))'; then
+  log "requirements.lock is resolved for CPython 3.11 (Debian 12's); $("$PY" --version 2>&1) found: set PYTHON=python3.11"
+  exit 1
+fi
 if [ ! -x .venv/bin/python ]; then
   log "creating .venv"
   "$PY" -m venv .venv
 fi
 VPY=.venv/bin/python
 stamp=.venv/.apeloop-installed
-want=$(sha256sum pyproject.toml | cut -d' ' -f1)
-if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && "$VPY" -c "import harness, tasks, mani_skill, torch, mink, wandb, tensorboard, ray" 2>/dev/null; then
-  log "Python environment up to date"
+want=$(cat requirements.lock pyproject.toml | sha256sum | cut -d' ' -f1)
+if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && "$VPY" scripts/lockcheck.py >/dev/null 2>&1 \
+  && "$VPY" -c "import harness, tasks, dicart, policies, baselines" 2>/dev/null; then
+  log "Python environment up to date (requirements.lock)"
 else
-  "$VPY" -m pip install -q --upgrade pip
-  if ! "$VPY" -c "import torch" 2>/dev/null; then
-    # Pinned first, so that nothing pulls an unpinned (multi-GB CUDA) build in its place.
-    "$VPY" -m pip install -q torch==2.13.0
+  log "installing requirements.lock into .venv"
+  # --no-deps: the lock already holds every dependency; --require-hashes: every file is the locked one.
+  # The CPU build of torch (torch==...+cpu) is found where pip finds links (PIP_FIND_LINKS or pip.conf;
+  # elsewhere: PIP_EXTRA_INDEX_URL=https://download.pytorch.org/whl/cpu).
+  "$VPY" -m pip install -q --require-hashes --no-deps -r requirements.lock
+  # Installed packages the lock does not hold (left from an earlier lock) are removed.
+  extra=$("$VPY" scripts/lockcheck.py 2>/dev/null | sed -n 's/^\([^ ]*\) .* installed, not in the lock$/\1/p' || true)
+  if [ -n "$extra" ]; then
+    log "removing packages the lock does not hold: $(echo $extra)"
+    "$VPY" -m pip uninstall -q -y $extra
   fi
-  # dev: the test tools; tracking: wandb and TensorBoard, so the suite tests eval --report-to;
-  # ray: so the suite tests eval --backend ray
-  "$VPY" -m pip install -q -e ".[dev,tracking,ray]"
+  "$VPY" -m pip install -q --no-deps --no-build-isolation -e .
+  if ! "$VPY" scripts/lockcheck.py >&2; then
+    log ".venv does not equal requirements.lock after installing it"; exit 1
+  fi
   echo "$want" > "$stamp"
 fi
 log "ready: .venv/bin/apeloop"

@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
-# Set up (idempotent), then lint, format check, type check and the test suite.
+# Set up (idempotent: the locked environment of requirements.lock), then lint, format check and
+# type check of everything that ships, and the test suite.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
-.venv/bin/ruff check harness tasks dicart policies tests
-.venv/bin/ruff format --check harness tasks dicart policies tests
+checked=(harness tasks dicart policies baselines tests scripts)
+.venv/bin/ruff check "${checked[@]}"
+.venv/bin/ruff format --check "${checked[@]}"
 .venv/bin/mypy
 .venv/bin/python -m pytest -q "$@"

@@ -21,6 +21,12 @@ def pytest_configure(config: pytest.Config) -> None:
         os.environ["APELOOP_CACHE"] = tempfile.mkdtemp(prefix="apeloop-test-cache-")
 
 
+def pytest_report_header(config: pytest.Config) -> str:
+    from tests.reproducibility import describe
+
+    return describe()
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     untiered = [item.nodeid for item in items if not any(item.get_closest_marker(t) for t in TIERS)]
     if untiered:

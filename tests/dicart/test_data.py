@@ -11,6 +11,7 @@ from dicart.data import GenConfig, generate, load_dataset, pad_parts
 from dicart.errors import DataError
 from harness.contract import CATEGORIES
 from tests.dicart.conftest import FIXTURES
+from tests.reproducibility import require_locked_numbers
 
 pytestmark = pytest.mark.sim
 
@@ -46,6 +47,7 @@ def test_generation_writes_the_reference_samples(category: str, tmp_path: Path) 
     as the reference holds them (see ``fixtures/README.md``; written before samples carried the
     category's largest layout, so the reference is padded here: a classic drawer's fifth slot is
     absent)."""
+    require_locked_numbers()
     generate(GenConfig(category, "val", samples=2, shard_size=2, n_points=128), tmp_path, workers=1)
     got = load_dataset(tmp_path)
     with np.load(FIXTURES / "gen_data_reference.npz") as ref:

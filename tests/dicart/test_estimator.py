@@ -19,6 +19,7 @@ from harness.contract.geometry import axis_angle_matrix
 from harness.contract.geometry import chordal_mean as mean_rotation
 from harness.eval.factory import make_estimator
 from tests.dicart.conftest import FIXTURES
+from tests.reproducibility import differences, reference_tolerance
 
 pytestmark = pytest.mark.unit
 
@@ -37,6 +38,7 @@ def _obs(category: str, points: np.ndarray, extrinsics: np.ndarray | None = None
 def test_the_shipped_checkpoints_give_the_reference_estimates(category: str) -> None:
     """Same checkpoint, cloud, camera and seed: the same estimate to the last bit, for the default
     options and the ablations (see ``fixtures/README.md``; ``regenerate_estimates.py`` wrote them)."""
+    tolerance = reference_tolerance()
     reference = json.loads((FIXTURES / "estimates_reference.json").read_text())
     with np.load(FIXTURES / "observations.npz") as z:
         points, extrinsics = z[category], z[f"{category}/extrinsics"]
@@ -48,7 +50,8 @@ def test_the_shipped_checkpoints_give_the_reference_estimates(category: str) -> 
         est.reset(0)
         got = est.estimate(_obs(category, points, extrinsics)).to_dict()
         got.pop("diagnostics")
-        assert got == want, f"{key}: the estimate changed"
+        problems = differences(got, want, key, tolerance)
+        assert not problems, f"{key}: the estimate changed: " + "; ".join(problems[:10])
 
 
 def _rot(seed: int) -> np.ndarray:

@@ -19,6 +19,7 @@ from harness.contract.geometry import make_pose
 from harness.metrics import rotation_error_deg
 from tests.dicart.conftest import FIXTURES
 from tests.dicart.synthetic import write_dataset
+from tests.reproducibility import require_locked_numbers
 
 pytestmark = [pytest.mark.unit, pytest.mark.usefixtures("one_thread")]
 
@@ -39,6 +40,7 @@ def test_a_tiny_run_reproduces_the_reference_losses(run: str, tmp_path: Path) ->
     ``fixtures/README.md``: ``drawer`` and ``laptop`` written by the code at 5aa7238, with the
     options that code had; ``*-defaults`` with today's defaults); the tolerance only absorbs
     float rounding of other CPUs."""
+    require_locked_numbers()
     ref = json.loads((FIXTURES / "train_reference.json").read_text())[run]
     data = write_dataset(tmp_path / "data", ref["options"]["category"], 8)
     train(TrainConfig(**ref["options"], **TINY), data, data, tmp_path / "run", log=_quiet)

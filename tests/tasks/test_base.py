@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import gzip
 import json
-import math
 from pathlib import Path
 from typing import Any
 
@@ -22,34 +21,18 @@ from tasks.base import ArticulatedTaskEnv, Capture, TaskError
 from tasks.open_drawer import OpenDrawerEnv
 from tasks.open_laptop import OpenLaptopEnv
 from tasks.points import backproject, object_points
+from tests.reproducibility import differences, reference_tolerance
 
 pytestmark = pytest.mark.sim
 
 REFERENCE = Path(__file__).parents[1] / "fixtures" / "reference" / "records.jsonl.gz"
 
 
-def _close(a: Any, b: Any, path: str, out: list[str]) -> None:
-    """Append to ``out`` every place where ``a`` and ``b`` differ beyond float round-off."""
-    if isinstance(a, dict) and isinstance(b, dict):
-        if set(a) != set(b):
-            out.append(f"{path}: keys differ {sorted(set(a) ^ set(b))}")
-        for k in set(a) & set(b):
-            _close(a[k], b[k], f"{path}.{k}", out)
-    elif isinstance(a, list) and isinstance(b, list):
-        if len(a) != len(b):
-            out.append(f"{path}: length {len(a)} != {len(b)}")
-        for i, (x, y) in enumerate(zip(a, b, strict=False)):
-            _close(x, y, f"{path}[{i}]", out)
-    elif isinstance(a, float | int) and isinstance(b, float | int) and not isinstance(a, bool):
-        if not math.isclose(a, b, rel_tol=1e-7, abs_tol=1e-9):
-            out.append(f"{path}: {a!r} != {b!r}")
-    elif a != b:
-        out.append(f"{path}: {a!r} != {b!r}")
-
-
 def test_reset_reproduces_the_reference_episodes(task_env: Any) -> None:
     """What a reset decides (object, target, ground truth, camera, visibility) is what the code
     before the package reshape recorded for the same seeds."""
+    rel, abs_ = reference_tolerance()
+    tolerance = (max(rel, 1e-7), max(abs_, 1e-9))  # at least the round-off of float32 reads
     base: ArticulatedTaskEnv = task_env.unwrapped
     rows = [json.loads(line) for line in gzip.open(REFERENCE, "rt")]
     wanted = {r["record"]["seed"]: r["record"] for r in rows if r["task"] == base.category.task_id}
@@ -65,7 +48,7 @@ def test_reset_reproduces_the_reference_episodes(task_env: Any) -> None:
             "camera_extrinsics": cap.extrinsics.tolist(),
             "visible_ratio": base.visible_ratio(cap),
         }
-        _close(got, {k: want[k] for k in got}, f"seed {seed}", problems)
+        problems += differences(got, {k: want[k] for k in got}, f"seed {seed}", tolerance)
     assert not problems, "\n".join(problems[:20])
 
 

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import gzip
 import json
-import math
 import os
 from pathlib import Path
 from typing import Any
@@ -18,6 +17,7 @@ from harness.eval.config import EvalConfig
 from harness.eval.episode import run_episode
 from harness.eval.factory import estimator_config, make_estimator, make_policy, make_task_env, open_estimator
 from harness.eval.isolation import IsolatedEstimator
+from tests.reproducibility import differences, reference_tolerance
 
 pytestmark = pytest.mark.sim
 
@@ -33,28 +33,9 @@ def _reference() -> dict[str, list[dict[str, Any]]]:
     return by_task
 
 
-def _diff(a: Any, b: Any, path: str, out: list[str], rel: float = 0.0, abs_: float = 0.0) -> None:
-    """Append to ``out`` every place where ``a`` and ``b`` differ (floats beyond ``rel``/``abs_``)."""
-    if isinstance(a, dict) and isinstance(b, dict):
-        if set(a) != set(b):
-            out.append(f"{path}: keys {sorted(set(a) ^ set(b))} differ")
-        for k in set(a) & set(b):
-            _diff(a[k], b[k], f"{path}.{k}", out, rel, abs_)
-    elif isinstance(a, list) and isinstance(b, list):
-        if len(a) != len(b):
-            out.append(f"{path}: length {len(a)} != {len(b)}")
-        else:
-            for i, (x, y) in enumerate(zip(a, b, strict=True)):
-                _diff(x, y, f"{path}[{i}]", out, rel, abs_)
-    elif isinstance(a, float) and isinstance(b, float | int) and not isinstance(b, bool):
-        if not math.isclose(a, b, rel_tol=rel, abs_tol=abs_):
-            out.append(f"{path}: {a!r} != {b!r}")
-    elif a != b:
-        out.append(f"{path}: {a!r} != {b!r}")
-
-
 @pytest.mark.parametrize("task", ["OpenDrawer-v2", "OpenLaptop-v2"])
 def test_seeded_episodes_reproduce_the_reference(task: str) -> None:
+    tolerance = reference_tolerance()
     rows = _reference()[task]
     assert len(rows) == 15
     config = EvalConfig(task, "oracle", episodes=3, seed=0)
@@ -72,7 +53,7 @@ def test_seeded_episodes_reproduce_the_reference(task: str) -> None:
             got.pop("timing")
             if "estimate" in got:
                 got["estimate"]["diagnostics"].pop("latency_s", None)
-            _diff(got, want, f"{spec} seed {want['seed']}", problems)
+            problems += differences(got, want, f"{spec} seed {want['seed']}", tolerance)
         dicart = estimators["dicart"]
         assert isinstance(dicart, IsolatedEstimator) and dicart.pid != os.getpid()
         assert estimator_config(dicart)["checkpoint_sha256"] == make_estimator("dicart").checkpoint_sha256  # type: ignore[attr-defined]
