@@ -58,7 +58,7 @@ def validate(
             np.median(
                 [
                     axis_angle_error_deg(a, b)
-                    for a, b in zip(axes[has, j], val["axis_cam"][:n][has, j].numpy(), strict=True)
+                    for a, b in zip(axes[has, j], val["axis_cam"][:n].numpy()[has, j], strict=True)
                 ]
             )
         )

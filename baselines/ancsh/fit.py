@@ -91,7 +91,10 @@ def refine_with_joints(
     y_in = [y[k] for y, k in zip(ys, keep, strict=True)]
     x_in = [x[k] for x, k in zip(xs, keep, strict=True)]
     head = 3 + (n - 1 if revolute else 0)
-    start = [Rotation.from_matrix(parts[0].rotation).as_rotvec(), np.asarray(states, float) if revolute else []]
+    start: list[np.ndarray | list[float]] = [
+        Rotation.from_matrix(parts[0].rotation).as_rotvec(),
+        np.asarray(states, float) if revolute else [],
+    ]
     start += [np.r_[p.translation, np.log(max(p.scale, 1e-6))] for p in parts]
     x0 = np.concatenate([np.asarray(v, dtype=np.float64) for v in start])
 
