@@ -23,30 +23,51 @@ def _summary(values: Sequence[float | None]) -> MetricSummary:
     return MetricSummary.from_dict(summarize(values))
 
 
+def _run_names(records: Sequence[EpisodeRecord]) -> tuple[list[str], list[str], list[str]]:
+    """The parts, joints (by child) and revolute joints of every object of a run, in the order
+    they first appear (each object's parent first)."""
+    parts: dict[str, None] = {}
+    joints: dict[str, None] = {}
+    revolute: dict[str, None] = {}
+    for r in records:
+        if r.ground_truth is None:
+            continue
+        parts.update(dict.fromkeys(p.name for p in r.ground_truth.parts))
+        joints.update(dict.fromkeys(j.child for j in r.ground_truth.joints))
+        revolute.update(dict.fromkeys(j.child for j in r.ground_truth.joints if j.type == "revolute"))
+    return list(parts), list(joints), list(revolute)
+
+
 def summarize_run(records: Sequence[EpisodeRecord], config: EvalConfig, provenance: Mapping[str, Any]) -> RunSummary:
-    """Aggregate a run's records. Every episode counts in every metric: an episode without an
-    estimate (or without a part or joint in it) is a failed value, never dropped."""
+    """Aggregate a run's records. Every episode counts in every metric of the parts and joints its
+    object has: an episode without an estimate (or without one of its parts or joints in it) is a
+    failed value, never dropped. A run over mixed objects (one- and three-drawer cabinets) names
+    the union of their parts; a part is scored in the episodes whose object has it. An episode
+    that recorded no ground truth (a worker that died before the reset) fails in every part."""
     n = len(records)
     wins = sum(r.success for r in records)
-    # Part and joint names from any episode that got as far as the ground truth (a worker that
-    # died before the reset records none).
-    gt = next((r.ground_truth for r in records if r.ground_truth is not None), None)
-    parts = [p.name for p in gt.parts] if gt is not None else []
-    joints = [j.child for j in gt.joints] if gt is not None else []
-    revolute = [j.child for j in gt.joints if j.type == "revolute"] if gt is not None else []
+    parts, joints, revolute = _run_names(records)
+
+    def own_parts(r: EpisodeRecord) -> Sequence[str]:
+        return parts if r.ground_truth is None else [p.name for p in r.ground_truth.parts]
+
+    def own_joints(r: EpisodeRecord) -> Sequence[str]:
+        return joints if r.ground_truth is None else [j.child for j in r.ground_truth.joints]
 
     def part_values(name: str, key: str) -> list[float | None]:
         out: list[float | None] = []
         for r in records:
-            e = None if r.errors is None else r.errors.parts.get(name)
-            out.append(None if e is None else float(getattr(e, key)))
+            if name in own_parts(r):
+                e = None if r.errors is None else r.errors.parts.get(name)
+                out.append(None if e is None else float(getattr(e, key)))
         return out
 
     def joint_values(name: str, key: str) -> list[float | None]:
         out: list[float | None] = []
         for r in records:
-            e = None if r.errors is None else r.errors.joints.get(name)
-            out.append(None if e is None else getattr(e, key))
+            if name in own_joints(r):
+                e = None if r.errors is None else r.errors.joints.get(name)
+                out.append(None if e is None else getattr(e, key))
         return out
 
     def pooled(names: Sequence[str], values: Callable[[str, str], list[float | None]], key: str) -> MetricSummary:
@@ -54,7 +75,7 @@ def summarize_run(records: Sequence[EpisodeRecord], config: EvalConfig, provenan
 
     def all_parts_ok(r: EpisodeRecord) -> bool:
         errs = r.errors
-        return errs is not None and all(p in errs.parts and errs.parts[p].within_5deg_5cm for p in parts)
+        return errs is not None and all(p in errs.parts and errs.parts[p].within_5deg_5cm for p in own_parts(r))
 
     failures = Counter(r.failure for r in records if r.failure)
     lo, hi = wilson_interval(wins, n)

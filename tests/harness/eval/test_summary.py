@@ -216,3 +216,44 @@ def test_estimator_failures_count_raised_and_timed_out_estimates() -> None:
     records = [EpisodeRecord(i, f is None, f, None, timing) for i, f in enumerate(failures)]
     s = summarize_run(records, CONFIG, {})
     assert s.estimator_failures == 3 and s.failures["estimator_timeout"] == 2
+
+
+def _cabinet(drawers: int) -> ArticulationEstimate:
+    """A cabinet with ``drawers`` stacked drawers, each on a prismatic joint."""
+    names = [f"drawer_{i}" for i in range(drawers)]
+    return ArticulationEstimate(
+        "drawer",
+        (
+            Part("body", np.eye(4), [0.2, 0.2, 0.3]),
+            *(Part(d, make_pose(None, [0.1, 0.0, 0.1 * i]), [0.2, 0.2, 0.05]) for i, d in enumerate(names)),
+        ),
+        tuple(Joint("body", d, "prismatic", [1, 0, 0], [0.1, 0, 0.1 * i], 0.0, [0, 0.3]) for i, d in enumerate(names)),
+    )
+
+
+def _perfect(seed: int, drawers: int) -> EpisodeRecord:
+    """A perfect estimate of a ``drawers``-drawer cabinet: every own part and joint at zero error."""
+    gt = _cabinet(drawers)
+    errors = _errors({p.name: (0.0, 0.0) for p in gt.parts}, {j.child: (0.0, None, 0.0) for j in gt.joints})
+    return EpisodeRecord(seed, True, None, None, _timing(1.0), target_part="drawer_0", ground_truth=gt, errors=errors)
+
+
+def test_a_mixed_collection_scores_each_episode_on_its_own_parts() -> None:
+    """Perfect estimates of 1-, 3- and 3-drawer cabinets: no failed value in any order (the parts
+    of the first episode were everyone's once, so a 1-drawer cabinet first failed drawers 1 and 2
+    in the others and a 3-drawer one first failed them in the 1-drawer episode)."""
+    orders = [[_perfect(0, 1), _perfect(1, 3), _perfect(2, 3)], [_perfect(1, 3), _perfect(2, 3), _perfect(0, 1)]]
+    summaries = [summarize_run(records, CONFIG, {}) for records in orders]
+    for s in summaries:
+        assert sorted(s.per_part) == ["body", "drawer_0", "drawer_1", "drawer_2"]
+        assert all(m.failed == 0 for m in s.metrics.values()), s.metrics
+        assert s.metrics["rotation_error_deg"].n == 2 + 4 + 4
+        assert [s.per_part[p]["rotation_error_deg"].n for p in s.per_part] == [3, 3, 2, 2]
+        assert [s.per_joint[j]["state_error"].n for j in s.per_joint] == [3, 2, 2]
+        assert s.all_parts_5deg_5cm == 1.0
+    assert summaries[0].metrics == summaries[1].metrics and summaries[0].per_part == summaries[1].per_part
+    # a crashed worker's episode (no ground truth) still fails in every part of the run
+    crashed = EpisodeRecord(9, False, "worker_crashed", None, _timing(1.0))
+    s = summarize_run([*orders[0], crashed], CONFIG, {})
+    assert [s.per_part[p]["rotation_error_deg"].failed for p in s.per_part] == [1, 1, 1, 1]
+    assert s.all_parts_5deg_5cm == pytest.approx(3 / 4)
