@@ -6,7 +6,8 @@
 rest on: :mod:`tasks.assets.partnet_geometry`):
 
 - **Category**: ``meta.json``'s ``model_cat`` through :data:`MODEL_CATEGORIES` (``Laptop`` ->
-  laptop, ``StorageFurniture`` -> drawer), or the caller's override.
+  laptop, ``StorageFurniture`` and ``Table`` -> drawer), or the caller's override.
+- **Meshes**: a mesh file with no vertices is dropped with a warning (:mod:`tasks.assets.mesh_files`).
 - **Parts** are rigid pieces: a link with every link fixed to it (a drawer whose handle is its
   own link is one part); a part's label is any of its links' ``semantics.txt`` labels.
 - **Target parts**: laptop: the one revolute (or continuous) hinge whose part is labelled a
@@ -16,7 +17,8 @@ rest on: :mod:`tasks.assets.partnet_geometry`):
 - **Kept closed**: every other movable link (doors, sliding doors, a second screen...): welded
   to its parent at its closed state, so it counts as the part it hangs from; a continuous
   joint at 0, the pose the dataset models it in. A drawer behind a closed door (the robot cannot
-  reach it) is kept closed too; a cabinet whose every drawer is, or that has none, is refused.
+  reach it) is kept closed too, and so is a drawer without a handle (the policy pulls handles); a
+  cabinet whose every drawer is one of these, or that has none, is refused.
 - **Closed state**: of each target and kept-closed joint, the limit at which its part sticks
   out least from the root body's box (a closed lid lies on the base, a closed drawer inside
   the carcass, an open one out of it); a joint closed at its upper limit is listed in
@@ -45,14 +47,16 @@ from typing import Any
 import numpy as np
 
 from tasks.assets import partnet_geometry as g
-from tasks.assets.partnet_handles import handle_ids, handles
+from tasks.assets.mesh_files import drop_empty_meshes
+from tasks.assets.partnet_handles import handle_groups, handle_ids, handles
 from tasks.assets.sizing import FREE_HINGE_OPENING, JOINT_DYNAMICS, SIZES, scale_range
 from tasks.assets.urdf import MAPPING_FILE, UrdfError, asset_from_spec, missing_meshes
 from tasks.assets.urdf_tree import MOVABLE, Joint, UrdfTree
 from tasks.errors import TaskError
 
-MODEL_CATEGORIES: dict[str, str] = {"Laptop": "laptop", "StorageFurniture": "drawer"}
-"""``meta.json`` ``model_cat`` -> apeloop category."""
+MODEL_CATEGORIES: dict[str, str] = {"Laptop": "laptop", "StorageFurniture": "drawer", "Table": "drawer"}
+"""``meta.json`` ``model_cat`` -> apeloop category (a ``Table`` is a desk or table with a drawer: one
+without is refused for having no drawer)."""
 TARGET_LABELS: dict[str, tuple[str, ...]] = {"laptop": ("screen", "lid", "display"), "drawer": ("drawer",)}
 TARGET_JOINTS: dict[str, tuple[str, ...]] = {"laptop": ("revolute", "continuous"), "drawer": ("prismatic",)}
 ROOT_PART: dict[str, str] = {"laptop": "base", "drawer": "body"}
@@ -146,6 +150,22 @@ def _targets(cat: str, tree: UrdfTree, semantics: dict[str, tuple[str, str]], wh
     raise UrdfError(f"{where}: {problem}; its movable links: {found or 'none'}")
 
 
+NO_HANDLE = "the grasp-and-pull policy opens a drawer by its handle, and a flush front gives it nothing to hold"
+
+
+def _handleless(tree: UrdfTree, d: Path, targets: list[Joint], semantics: dict[str, tuple[str, str]]) -> list[Joint]:
+    """The target drawers with no handle (no mesh the dataset names ``handle``); refused when
+    every drawer is one: even perfect poses could not open the object."""
+    ids = handle_ids(d)
+    bare = [j for j in targets if not handle_groups(tree, j.child, ids, semantics)]
+    if bare and len(bare) == len(targets):
+        raise UrdfError(
+            f"{tree.path}: no drawer has a handle ({', '.join(j.child for j in bare)}: mobility_v2.json, result.json "
+            f"and the visuals name none); {NO_HANDLE}, so even perfect poses cannot open this object"
+        )
+    return bare
+
+
 def _root(tree: UrdfTree, d: Path, targets: list[Joint]) -> tuple[str, str]:
     """(root part's link, top of its rigid piece): the highest link with geometry in the piece
     the targets hang from (the biggest one where several are as high)."""
@@ -190,11 +210,11 @@ def infer_mapping(directory: str | Path, category: str | None = None) -> tuple[d
     tree = UrdfTree(d / "mobility.urdf")
     semantics = read_semantics(d / "semantics.txt")
     missing_meshes(tree, d)
+    warnings = drop_empty_meshes(tree, d)
     targets = _targets(cat, tree, semantics, d / "semantics.txt")
     root, top = _root(tree, d, targets)
     body = g.in_root(tree, top, g.part_points(tree, d, top))
     box = (body.min(axis=0), body.max(axis=0))
-    warnings: list[str] = []
     limits: dict[str, list[float]] = {}
     for joint in [j for j in targets if j.type == "continuous"]:
         lo, hi = g.hinge_range(tree, joint, g.part_points(tree, d, joint.child), body, FREE_HINGE_OPENING)
@@ -225,6 +245,10 @@ def infer_mapping(directory: str | Path, category: str | None = None) -> tuple[d
             warnings.append(f"the drawer {link} lies behind the closed door {door}: kept closed, not a part")
         closed += [j for j in targets if j.child in hidden]
         targets = [j for j in targets if j.child not in hidden]
+        bare = _handleless(tree, d, targets, semantics)
+        warnings += [f"the drawer {j.child} has no handle: kept closed, not a part ({NO_HANDLE})" for j in bare]
+        closed += bare
+        targets = [j for j in targets if j not in bare]
     spec: dict[str, Any] = {
         "category": cat,
         "parts": {ROOT_PART[cat]: root, **{f"part_{i}": j.child for i, j in enumerate(targets)}},

@@ -82,6 +82,25 @@ def handle_from_points(part: str, handle: FloatArray, rest: FloatArray, half: Fl
     )
 
 
+def handle_groups(
+    tree: UrdfTree, link: str, ids: dict[int, set[str]], semantics: dict[str, tuple[str, str]]
+) -> dict[object, Elements]:
+    """The visuals of each handle on ``link``'s rigid piece (by handle id, or by the link that is
+    a handle of its own), each with its pose in ``link``'s frame; {} for a part without one."""
+    groups: dict[object, Elements] = {}
+    for name, t in tree.fixed_group(link):
+        own = "handle" in semantics.get(name, ("", ""))[1]  # a handle that is its own link
+        for elem in tree.links[name].findall("visual"):
+            label, _, pid = str(elem.get("name", "")).rpartition("-")
+            owner = [i for i, files in ids.items() if mesh_name(elem) in files]
+            key: object = int(pid) if label == "handle" and pid.isdigit() else owner[0] if owner else None
+            if key is None and own:
+                key = name
+            if key is not None:
+                groups.setdefault(key, []).append((elem, t))
+    return groups
+
+
 def handles(
     tree: UrdfTree, d: Path, asset: UrdfAsset, ids: dict[int, set[str]], semantics: dict[str, tuple[str, str]]
 ) -> dict[str, Handle]:
@@ -89,17 +108,7 @@ def handles(
     out: dict[str, Handle] = {}
     for part in asset.part_names[1:]:
         link, off = asset.part_links[part], asset.part_offsets[part]
-        groups: dict[object, Elements] = {}
-        for name, t in tree.fixed_group(link):
-            own = "handle" in semantics.get(name, ("", ""))[1]  # a handle that is its own link
-            for elem in tree.links[name].findall("visual"):
-                label, _, pid = str(elem.get("name", "")).rpartition("-")
-                owner = [i for i, files in ids.items() if mesh_name(elem) in files]
-                key: object = int(pid) if label == "handle" and pid.isdigit() else owner[0] if owner else None
-                if key is None and own:
-                    key = name
-                if key is not None:
-                    groups.setdefault(key, []).append((elem, t))
+        groups = handle_groups(tree, link, ids, semantics)
         if not groups:
             continue
         handle_meshes = frozenset(mesh_name(e) for items in groups.values() for e, _ in items)

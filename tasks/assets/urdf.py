@@ -62,6 +62,7 @@ import numpy as np
 from harness.contract.geometry import invert_pose, make_pose
 from tasks.assets import mapping as m
 from tasks.assets.mapping import JointDynamics
+from tasks.assets.mesh_files import drop_empty_meshes
 from tasks.assets.spec import FloatArray, Handle
 from tasks.assets.textures import strip_missing_textures
 from tasks.assets.urdf_tree import UrdfError, UrdfTree, _geometry_points, _origin
@@ -218,6 +219,7 @@ def asset_from_spec(d: Path, spec: Any, map_path: Path) -> UrdfAsset:
     tree = UrdfTree(urdf)
     links = tree.links
     missing_meshes(tree, d)
+    drop_empty_meshes(tree, d)  # the importer warned of each
     for name, (lo, hi) in m.joint_limits(spec.get("joint_limits", {}), tree._elems, str(map_path)).items():
         tree.set_limits(name, lo, hi)
     semantic_links = {line.split()[0] for line in semantics.read_text().splitlines() if line.strip()}

@@ -79,10 +79,17 @@ DRAWERS = {  # link -> (centre x, centre y, handle id)
 }
 
 
-def write_cabinet(d: Path, travel: float = 0.4, drawers: dict[str, tuple[float, float, int]] | None = None) -> Path:
+def write_cabinet(
+    d: Path,
+    travel: float = 0.4,
+    drawers: dict[str, tuple[float, float, int]] | None = None,
+    bare: tuple[str, ...] = (),
+    model_cat: str = "StorageFurniture",
+) -> Path:
     """A cabinet 1.0 wide (x), 1.2 tall (y), 0.6 deep (z): a carcass, the :data:`DRAWERS` (each
     0.46 x 0.18 x 0.5 with a bar handle 0.3 long standing 0.03 proud of its front on 0.02 long
-    posts) sliding along +z, and a door on a vertical hinge."""
+    posts; the drawer links in ``bare`` have a flush front, no handle) sliding along +z, and a
+    door on a vertical hinge."""
     drawers = DRAWERS if drawers is None else drawers
     body = _link(
         "link_4",
@@ -99,18 +106,16 @@ def write_cabinet(d: Path, travel: float = 0.4, drawers: dict[str, tuple[float, 
         {"id": 0, "parent": 4, "joint": "hinge", "name": "door", "parts": [{"id": 9, "name": "handle"}]}
     ]
     for link, (x, y, hid) in drawers.items():
-        links.append(
-            _link(
-                link,
-                [
-                    (f"drawer_front-{hid + 10}", (0, 0, 0.29), (0.46, 0.18, 0.02)),
-                    (f"drawer_bottom-{hid + 20}", (0, -0.08, 0.04), (0.46, 0.02, 0.5)),
-                    (f"handle-{hid}", (0, 0, 0.335), (0.3, 0.02, 0.01)),
-                    (f"handle-{hid}", (-0.14, 0, 0.315), (0.02, 0.02, 0.03)),
-                    (f"handle-{hid}", (0.14, 0, 0.315), (0.02, 0.02, 0.03)),
-                ],
-            )
-        )
+        handle = [
+            (f"handle-{hid}", (0, 0, 0.335), (0.3, 0.02, 0.01)),
+            (f"handle-{hid}", (-0.14, 0, 0.315), (0.02, 0.02, 0.03)),
+            (f"handle-{hid}", (0.14, 0, 0.315), (0.02, 0.02, 0.03)),
+        ]
+        box = [
+            (f"drawer_front-{hid + 10}", (0, 0, 0.29), (0.46, 0.18, 0.02)),
+            (f"drawer_bottom-{hid + 20}", (0, -0.08, 0.04), (0.46, 0.02, 0.5)),
+        ]
+        links.append(_link(link, box + ([] if link in bare else handle)))
         joints.append(
             f'<joint name="j_{link}" type="prismatic"><origin xyz="{x} {y} 0"/><axis xyz="0 0 1"/>'
             f'<child link="{link}"/><parent link="link_4"/><limit lower="0" upper="{travel}"/></joint>'
@@ -122,7 +127,7 @@ def write_cabinet(d: Path, travel: float = 0.4, drawers: dict[str, tuple[float, 
                 "parent": 4,
                 "joint": "slider",
                 "name": "drawer",
-                "parts": [{"id": hid, "name": "handle"}],
+                "parts": [] if link in bare else [{"id": hid, "name": "handle"}],
             }
         )
     door = _link(
@@ -136,7 +141,7 @@ def write_cabinet(d: Path, travel: float = 0.4, drawers: dict[str, tuple[float, 
     semantics += "link_4 heavy furniture_body\n"
     parts.append({"id": 4, "parent": -1, "joint": "heavy", "name": "shelf", "parts": [{"id": 20, "name": "shelf"}]})
     urdf = '<link name="base"/>' + door + "".join(links) + UPRIGHT.format(body="link_4") + "".join(joints)
-    return _write(d, urdf, semantics, parts, "StorageFurniture")
+    return _write(d, urdf, semantics, parts, model_cat)
 
 
 def dev_objects(category: str) -> list[Path]:

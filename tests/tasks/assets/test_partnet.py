@@ -20,7 +20,7 @@ from tasks.assets.urdf_tree import UrdfError, UrdfTree, matrix_rpy
 from tasks.errors import TaskError
 from tasks.open_drawer import OpenDrawerEnv
 from tasks.open_laptop import OpenLaptopEnv
-from tests.tasks.assets.partnet_fixture import write_cabinet, write_laptop
+from tests.tasks.assets.partnet_fixture import DRAWERS, write_cabinet, write_laptop
 
 pytestmark = pytest.mark.unit
 
@@ -319,3 +319,44 @@ def test_what_is_not_one_object_s_directory_is_said_for_what_it_is(tmp_path: Pat
     (tmp_path / "empty").mkdir()
     with pytest.raises(UrdfError, match=r"empty: no mobility\.urdf here"):
         infer_mapping(tmp_path / "empty", category="laptop")  # before the category, which it would ask for
+
+
+def test_a_mesh_without_vertices_is_dropped_with_a_warning_naming_it(tmp_path: Path) -> None:
+    """An empty collision mesh (a file of comments only) is left out of the object, not a refusal
+    of it: the import names it, and the loaded object is the one without that element."""
+    plain = write_laptop(tmp_path / "plain")
+    d = write_laptop(tmp_path / "lap")
+    (d / "textured_objs" / "empty.obj").write_text("# exported with no geometry\nmtllib screen.mtl\n")
+    (d / "textured_objs" / "zero.obj").write_text("")
+    urdf = (d / "mobility.urdf").read_text()
+    extra = (
+        '<collision><geometry><mesh filename="textured_objs/empty.obj"/></geometry></collision>'
+        '<visual name="keyboard-2"><geometry><mesh filename="textured_objs/zero.obj"/></geometry></visual>'
+    )
+    (d / "mobility.urdf").write_text(urdf.replace('<link name="link_0">', '<link name="link_0">' + extra, 1))
+    spec, warnings = infer_mapping(d)
+    assert "mesh textured_objs/empty.obj (link_0 collision) has no vertices: dropped" in warnings
+    assert "mesh textured_objs/zero.obj (link_0 visual) has no vertices: dropped" in warnings
+    want, _ = infer_mapping(plain)
+    assert spec["parts"] == want["parts"] and spec["scale"] == want["scale"]
+    asset, base = load_urdf_asset(_imported(d)).at_scale(1.0), load_urdf_asset(_imported(plain)).at_scale(1.0)
+    for part in asset.part_names:
+        np.testing.assert_allclose(asset.extents[part], base.extents[part])
+    assert "empty.obj" not in Path(asset.sim_urdf or asset.urdf).read_text()
+
+
+def test_a_table_with_a_drawer_is_a_drawer_object_without_category(tmp_path: Path) -> None:
+    spec, _ = infer_mapping(write_cabinet(tmp_path / "desk", model_cat="Table"))
+    assert spec["category"] == "drawer" and spec["about"]["model_cat"] == "Table"
+    assert read_category(tmp_path / "desk", None) == "drawer"
+
+
+def test_drawers_without_a_handle_are_kept_closed_and_an_object_of_only_such_is_refused(tmp_path: Path) -> None:
+    spec, warnings = infer_mapping(write_cabinet(tmp_path / "cab", bare=("link_2",)))
+    assert spec["parts"] == {"body": "link_4", "drawer_0": "link_3", "drawer_1": "link_1"}
+    assert sorted(spec["keep_closed"]) == ["link_0", "link_2"] and set(spec["handles"]) == {"drawer_0", "drawer_1"}
+    assert any(w.startswith("the drawer link_2 has no handle: kept closed, not a part") for w in warnings)
+    with pytest.raises(
+        UrdfError, match=r"no drawer has a handle \(link_1, link_2, link_3: .*perfect poses cannot open"
+    ):
+        infer_mapping(write_cabinet(tmp_path / "flush", bare=tuple(DRAWERS)))
