@@ -20,43 +20,11 @@ from numpy.typing import NDArray
 
 from harness.contract.errors import ContractError
 from harness.contract.types import ArticulationEstimate
-from harness.eval.config import HarnessError
+from harness.eval.jsonfiles import ResultsError, jsonable, read_json
 from harness.metrics.pose import ArticulationErrors
 
 SCHEMA_VERSION = 1
 """Version of the record and summary layout; bump it with a reader for the old one."""
-
-
-class ResultsError(HarnessError, ValueError):
-    """A results file is missing, malformed or of an unknown schema; the message names it."""
-
-
-def jsonable(x: Any) -> Any:
-    """``x`` with numpy scalars and arrays as Python values and non-finite floats as None."""
-    if isinstance(x, dict):
-        return {str(k): jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return jsonable(x.tolist())
-    if isinstance(x, np.floating | float):
-        f = float(x)
-        return f if math.isfinite(f) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, np.bool_):
-        return bool(x)
-    return x
-
-
-def read_json(path: Path) -> Any:
-    """A JSON file's content; :class:`ResultsError` naming the file, line and column otherwise."""
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ResultsError(f"{path}: no such file") from None
-    except json.JSONDecodeError as exc:
-        raise ResultsError(f"{path}:{exc.lineno}:{exc.colno}: not valid JSON ({exc.msg})") from None
 
 
 HARNESS_FAILURES: tuple[str, ...] = (
@@ -74,6 +42,7 @@ _ALWAYS = ("seed", "success", "failure", "error", "timing")
 _OPTIONAL = (
     "instance",
     "target_part",
+    "success_amount",
     "ground_truth",
     "camera_extrinsics",
     "visible_ratio",
@@ -99,6 +68,7 @@ class EpisodeRecord:
         timing: Seconds spent: ``estimate_s``, ``policy_s``, ``sim_s``, ``episode_s``.
         instance: Object instance id (None when the worker died before the reset).
         target_part: The part to open.
+        success_amount: How far (m or rad) the target had to open: the task's rule for this object.
         ground_truth: Ground truth at the observation, world frame.
         camera_extrinsics: (4, 4) world-to-camera of the observation.
         visible_ratio: Visible ratio of every part (see :mod:`tasks.points`).
@@ -120,6 +90,7 @@ class EpisodeRecord:
     timing: Mapping[str, float]
     instance: str | None = None
     target_part: str | None = None
+    success_amount: float | None = None
     ground_truth: ArticulationEstimate | None = None
     camera_extrinsics: NDArray[np.float64] | None = None
     visible_ratio: Mapping[str, float] | None = None
@@ -181,6 +152,7 @@ class EpisodeRecord:
                 timing=dict(d["timing"]),
                 instance=d.get("instance"),
                 target_part=d.get("target_part"),
+                success_amount=d.get("success_amount"),
                 ground_truth=None
                 if d.get("ground_truth") is None
                 else ArticulationEstimate.from_dict(d["ground_truth"]),
