@@ -34,7 +34,7 @@ from tasks.assets.splits import make_instance, split_size
 from tasks.assets.urdf import UrdfAsset
 from tasks.errors import TaskError
 from tasks.noise import make_depth_noise
-from tasks.placement import beyond_limits, centre_on_part, episode_instance, episode_object, seeded_rng
+from tasks.placement import beyond_limits, centre_on_part, episode_instance, episode_object, rest_on_table, seeded_rng
 from tasks.points import DEFAULT_POINTS, object_points, visible_ratios
 from tasks.sensing import CAMERA, CameraTaskEnv, Capture, has_cuda
 from tasks.viewpoints import WIDE_VIEWPOINT, CameraRig
@@ -62,8 +62,7 @@ class ArticulatedTaskEnv(CameraTaskEnv):
         depth_noise: Depth-noise preset (:mod:`tasks.noise`).
         viewpoint: ``rig`` (the camera fixed to the robot's table, the default) or ``wide``
             (viewpoints drawn around the object; see :data:`VIEWPOINTS`).
-        camera_width: Depth camera width, pixels.
-        camera_height: Depth camera height, pixels.
+        camera_width, camera_height: Depth camera size, pixels.
         robot_uids: Only ``panda``.
         robot_init_qpos_noise: Standard deviation of the arm's start joints, rad.
         reconfiguration_freq: ManiSkill's; default: a new object every episode unless fixed.
@@ -102,9 +101,8 @@ class ArticulatedTaskEnv(CameraTaskEnv):
         if instance is not None and not 0 <= instance < size:
             raise TaskError(f"instance {instance} outside split {split!r} (0..{size - 1})")
         assets: tuple[Asset, ...]
-        if isinstance(asset, str | os.PathLike):  # this instance's success amount (the laptop's: success_angle)
-            amount = getattr(self, "success_angle", self.__dict__.get("success_amount"))
-            assets = load_user_assets(asset, self.category, amount)
+        if isinstance(asset, str | os.PathLike):  # each object must open as far as this task's success needs
+            assets = load_user_assets(asset, self.category, self.required_travel())
         else:
             assets = () if asset is None else (asset,)
         for a in assets:
@@ -125,7 +123,6 @@ class ArticulatedTaskEnv(CameraTaskEnv):
         self.asset: Asset
         self.target_part: str = ""
         self._initial_state = np.zeros(0)
-        self._render_count = 0
         kwargs.setdefault("obs_mode", "depth+segmentation")
         kwargs.setdefault("sim_backend", "cpu")
         if "render_backend" not in kwargs and not has_cuda():
@@ -150,11 +147,13 @@ class ArticulatedTaskEnv(CameraTaskEnv):
                 (:mod:`tasks.assets.collection`).
 
         Raises:
-            UrdfError: (a :class:`TaskError`) an asset cannot be loaded or does not fit the
-                category (its parts, its joint ranges), or the collection holds none or some
-                without a mapping; the one-line message names the files.
+            UrdfError: (a :class:`TaskError`) an asset cannot be loaded or does not fit (parts, joint
+                ranges), or the collection holds none or some without a mapping; naming the files.
         """
         load_user_assets(path, cls.category)  # their category, parts and joint ranges
+
+    def required_travel(self) -> float | None:  # m or rad; None: the category's success amount
+        return self.__dict__.get("success_amount")  # how far an object's parts must open to be accepted
 
     # ------------------------------------------------------------------ configuration
     @property
@@ -251,6 +250,7 @@ class ArticulatedTaskEnv(CameraTaskEnv):
             self.object.set_root_pose(to_sapien_pose(root_link))
             self.object.set_qpos(torch.tensor(qpos[None], dtype=torch.float32))
             self.object.set_qvel(torch.zeros((1, len(qpos))))
+            rest_on_table(self.object)
             self._initial_state = qpos - self._lower
             noise = rng.normal(0.0, self.robot_init_qpos_noise, size=9) * np.r_[np.ones(7), 0, 0]
             self.agent.reset(torch.tensor((PANDA_REST + noise)[None], dtype=torch.float32))

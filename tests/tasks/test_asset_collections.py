@@ -101,7 +101,8 @@ def test_the_dev_laptops_as_one_collection(tmp_path: Path) -> None:
         seen.add(task.instance_id)
         assert task.instance_id == f"urdf/{laptops[episode_object(seed, len(laptops))].name}"
         gt = task.ground_truth()
-        assert gt.parts[0].pose[2, 3] == pytest.approx(gt.parts[0].extents[2], abs=1e-3)  # on the table
+        lift = gt.parts[0].pose[2, 3] - gt.parts[0].extents[2]  # on the table, or on a part that hangs lower
+        assert -1e-3 <= lift <= 0.01, (task.instance_id, lift)
     assert seen == {f"urdf/{p.name}" for p in laptops}
     env.close()
 

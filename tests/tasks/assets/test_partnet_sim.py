@@ -16,6 +16,7 @@ from harness.contract.geometry import invert_pose
 from tasks.assets.partnet import import_asset
 from tasks.assets.sizing import DRAWER_REACH, FREE_HINGE_OPENING, SIZES
 from tasks.assets.urdf import load_urdf_asset
+from tasks.errors import TaskError
 from tasks.open_drawer import OpenDrawerEnv
 from tests.tasks.assets.partnet_fixture import DEV_ASSETS, dev_objects, link_copy, write_laptop
 
@@ -42,11 +43,13 @@ def _check_laptop(env: Any, seed: int) -> None:
     gt = task.ground_truth()
     extents, axis, pivot = _hinge(gt)
     assert int(np.argmin(extents)) == 2, extents  # upright: the base is thinnest along z
-    assert gt.parts[0].pose[2, 3] == pytest.approx(extents[2], abs=1e-4)  # on the table
+    lift = gt.parts[0].pose[2, 3] - extents[2]  # on the table, or raised onto a part that hangs lower
+    assert -1e-4 <= lift <= 0.01, lift
     np.testing.assert_allclose(gt.parts[0].pose[:3, 2], [0, 0, 1], atol=1e-4)
     # The procedural laptops' conventions: hinge axis -y, along the back (-x) top edge.
     np.testing.assert_allclose(axis, [0, -1, 0], atol=1e-3)
-    assert pivot[0] < -0.8 * extents[0] and pivot[2] > -extents[2]
+    # in the back half, above the base's bottom (real ones reach 35 % of the half depth forward: 11778)
+    assert pivot[0] < -0.5 * extents[0] and pivot[2] > -extents[2]
     lo, hi = SIZES["laptop"][2]
     assert lo - 1e-6 <= 2 * extents[1] <= hi + 1e-6
     i = task._joint_index["lid"]
@@ -84,6 +87,25 @@ def test_a_synthetic_partnet_laptop_stands_upright_in_the_task(tmp_path: Path) -
         scales.add(task.asset.scale)
     assert len(scales) == 2  # drawn per episode
     env.close()
+
+
+def test_a_laptop_whose_hinge_stops_short_succeeds_at_a_share_of_its_range(tmp_path: Path) -> None:
+    d = write_laptop(tmp_path / "short", upper=0.2)  # the hinge opens 101.5 degrees
+    import_asset(d)
+    env = gym.make(LAPTOP.task_id, obs_mode="none", asset=str(d), success_share=0.8)
+    env.reset(seed=0)
+    task: Any = env.unwrapped
+    want = 0.8 * (1.5707963 + 0.2)  # the limits of write_laptop(upper=0.2)
+    assert task.success_amount == pytest.approx(want, abs=1e-6) and task.goal.amount == task.success_amount
+    i = task._joint_index["lid"]
+    qpos = task.object.get_qpos()
+    for angle, success in ((want - 0.01, False), (want + 0.01, True)):
+        qpos[0, i] = float(task._lower[i] + angle)
+        task.object.set_qpos(qpos)
+        assert bool(task.evaluate()["success"][0]) is success
+    env.close()
+    with pytest.raises(TaskError, match=r"success_share must be in \(0, 1\]"):
+        gym.make(LAPTOP.task_id, obs_mode="none", success_share=1.5)
 
 
 def test_a_synthetic_laptop_with_a_hinge_without_limits_runs_in_the_task(tmp_path: Path) -> None:
