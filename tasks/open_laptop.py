@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 import numpy as np
@@ -10,9 +11,28 @@ from mani_skill.utils.registration import register_env
 
 from harness.contract import LAPTOP
 from harness.contract.geometry import FloatArray
+from tasks.assets.collection import load_user_assets
 from tasks.base import ArticulatedTaskEnv
+from tasks.errors import TaskError
 from tasks.placement import table_pose
 from tasks.viewpoints import CameraRig
+
+DEFAULT_SHARE = 0.9
+"""The share of a hinge's range that counts as opened when the hinge stops before the success angle."""
+MIN_SUCCESS_DEG = 80.0
+"""The least success angle an object may have: the lid starts at up to 70 degrees."""
+
+
+def success_angle(angle: float, share: float, travel: float) -> float:
+    """The success angle (rad) of a lid whose hinge opens ``travel`` rad from closed: the task's
+    ``angle`` where the hinge reaches it, else ``share`` of the hinge's range."""
+    return angle if travel >= angle - 1e-9 else share * float(travel)
+
+
+def accepted_travel(angle: float, share: float) -> float:
+    """The least hinge range (rad) whose success angle (:func:`success_angle`) is at least
+    :data:`MIN_SUCCESS_DEG`."""
+    return min(angle, float(np.deg2rad(MIN_SUCCESS_DEG)) / share)
 
 
 @register_env(LAPTOP.task_id, max_episode_steps=200)
@@ -32,8 +52,11 @@ class OpenLaptopEnv(ArticulatedTaskEnv):
       (robot) frame, looking back at (-0.18, 0.0, 0.02) m, so the lid's outer face and the base
       are both in view; eye and look-at jitter of 3 cm per axis; robot joints jitter 0.02 rad.
 
-    **Success conditions:** the lid angle reaches at least ``success_angle_deg`` (default
-    110 degrees).
+    **Success conditions:** the lid angle reaches at least the object's success angle:
+    ``success_angle_deg`` (default 110 degrees), or, for a hinge that stops before it,
+    ``success_share`` (default 0.9) of the hinge's range. Every episode records the angle it
+    used (``success_amount``, rad). An object whose success angle would be under
+    :data:`MIN_SUCCESS_DEG` (the lid starts at up to 70 degrees) is refused.
 
     **Observations:** as in ``OpenDrawer-v2``, in every ManiSkill observation mode (default
     ``depth+segmentation``; see :mod:`tasks.sensing`); the part labels are ``base`` (0) and
@@ -49,10 +72,28 @@ class OpenLaptopEnv(ArticulatedTaskEnv):
     CAMERA_RIG = CameraRig(eye=(0.02, -0.55, 0.62), target=(-0.18, 0.0, 0.03))
     MAX_YAW_DEG = 35.0
 
-    def __init__(self, *args: Any, success_angle_deg: float = 110.0, **kwargs: Any) -> None:
+    def __init__(
+        self, *args: Any, success_angle_deg: float = 110.0, success_share: float = DEFAULT_SHARE, **kwargs: Any
+    ) -> None:
+        if not 0.0 < success_share <= 1.0:
+            raise TaskError(f"success_share must be in (0, 1], got {success_share!r}")
         self.success_angle = float(np.deg2rad(success_angle_deg))
+        self.success_share = float(success_share)
         super().__init__(*args, **kwargs)
         self.success_amount = self.success_angle
+
+    @classmethod
+    def check_asset(cls, path: str | os.PathLike[str]) -> None:
+        load_user_assets(path, cls.category, accepted_travel(LAPTOP.success_amount, DEFAULT_SHARE))
+
+    def required_travel(self) -> float:
+        return accepted_travel(self.success_angle, self.success_share)
+
+    def _load_scene(self, options: dict[str, Any]) -> None:
+        super()._load_scene(options)
+        self.success_amount = success_angle(
+            self.success_angle, self.success_share, self._limits[self._joint_index["lid"], 1]
+        )
 
     def _sample_object_pose(self, rng: np.random.Generator) -> FloatArray:
         yaw = np.pi + rng.uniform(-np.deg2rad(self.MAX_YAW_DEG), np.deg2rad(self.MAX_YAW_DEG))
@@ -74,7 +115,7 @@ class OpenLaptopEnv(ArticulatedTaskEnv):
         info = self._info_arrays()
         unstable = bool(info["unstable"][0])  # a blow-up is never a success
         return {
-            "success": torch.tensor([angle >= self.success_angle and not unstable]),
+            "success": torch.tensor([angle >= self.success_amount and not unstable]),
             "fail": torch.tensor([unstable]),
             "lid_angle": torch.tensor([angle]),
             **info,

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import re
+import runpy
 from pathlib import Path
 
 import pytest
@@ -92,3 +93,11 @@ def test_references_of_another_machine_are_compared_within_the_tolerance(
     written.write_text(json.dumps({**here, "torch_cpu_capability": "AVX512"}))
     assert reproducibility.reference_tolerance() == reproducibility.ACROSS_MACHINES
     assert "outcomes exactly" in reproducibility.describe()
+
+
+def test_the_reference_comparison_names_added_fields_and_the_largest_moves() -> None:
+    compare = runpy.run_path(str(ROOT / "tests" / "fixtures" / "reference" / "compare.py"))
+    old = {"a": {"trace": [1.0, 2.0], "failure": None, "steps": 5}}
+    new = {"a": {"trace": [1.5, 2.25], "failure": "slipped", "steps": 5, "amount": 0.15}}
+    assert compare["largest_differences"](old, new) == {"trace[*]": 0.5, "failure": "changed", "amount": "added"}
+    assert compare["largest_differences"](old, old) == {}

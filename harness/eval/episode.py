@@ -53,6 +53,7 @@ def _episode(
         "seed": seed,
         "instance": task.instance_id,
         "target_part": task.target_part,
+        "success_amount": task.goal.amount,
         "success": False,
         "failure": None,
         "error": None,

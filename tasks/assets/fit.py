@@ -69,10 +69,9 @@ def reach_problem(asset: UrdfAsset, success_amount: float, task_id: str) -> str 
             deg, need = np.rad2deg(travel), np.rad2deg(success_amount)
             return (
                 f"{asset.urdf}: part {part!r} (link {link!r}) turns only {deg:.1f} degrees (joint {joint!r}, "
-                f"limits [{lo:.3f}, {hi:.3f}] rad), short of the {need:.1f} degrees {task_id} counts as success: "
-                f"make the task with success_angle_deg <= {np.floor(deg):.0f} (gym.make({task_id!r}, asset=..., "
-                f"success_angle_deg=...)), or raise the joint's upper limit in mobility.urdf if the real hinge "
-                "opens that far"
+                f"limits [{lo:.3f}, {hi:.3f}] rad), short of the {need:.1f} degrees {task_id} needs of a hinge "
+                f"(its task options, success_angle_deg and success_share, set how far a lid must open): raise "
+                "the joint's upper limit in mobility.urdf if the real hinge opens that far"
             )
         need_scale = success_amount / (hi - lo)
         return (

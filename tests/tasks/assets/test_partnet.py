@@ -19,7 +19,7 @@ from tasks.assets.urdf import load_urdf_asset
 from tasks.assets.urdf_tree import UrdfError, UrdfTree, matrix_rpy
 from tasks.errors import TaskError
 from tasks.open_drawer import OpenDrawerEnv
-from tasks.open_laptop import OpenLaptopEnv
+from tasks.open_laptop import OpenLaptopEnv, accepted_travel, success_angle
 from tests.tasks.assets.partnet_fixture import DRAWERS, write_cabinet, write_laptop
 
 pytestmark = pytest.mark.unit
@@ -150,9 +150,13 @@ def test_joint_dynamics_and_kept_closed_links_are_read(tmp_path: Path) -> None:
     assert load_urdf_asset(_imported(write_cabinet(tmp_path / "cab"))).kept_closed == ("link_0",)
 
 
-def test_an_unreachable_hinge_is_refused_naming_the_fix(tmp_path: Path) -> None:
-    d = _imported(write_laptop(tmp_path / "short", upper=0.2))  # 90 + 11.5 = 101.5 degrees
-    with pytest.raises(UrdfError, match=r"turns only 101\.5 degrees .* 110\.0 degrees .*success_angle_deg <= 101"):
+def test_a_hinge_short_of_the_success_angle_counts_at_a_share_and_a_too_short_one_is_refused(tmp_path: Path) -> None:
+    OpenLaptopEnv.check_asset(_imported(write_laptop(tmp_path / "short", upper=0.2)))  # 90 + 11.5 = 101.5 degrees
+    assert success_angle(np.deg2rad(110), 0.9, np.deg2rad(101.5)) == pytest.approx(np.deg2rad(0.9 * 101.5))
+    assert success_angle(np.deg2rad(110), 0.9, np.deg2rad(140)) == pytest.approx(np.deg2rad(110))
+    assert accepted_travel(np.deg2rad(110), 0.9) == pytest.approx(np.deg2rad(80 / 0.9))  # 88.9 degrees
+    d = _imported(write_laptop(tmp_path / "shorter", lower=-1.3962634, upper=0.0))  # 80 degrees
+    with pytest.raises(UrdfError, match=r"turns only 80\.0 degrees .* short of the 88\.9 degrees .*success_share"):
         OpenLaptopEnv.check_asset(d)
     assert LAPTOP.success_amount == pytest.approx(np.deg2rad(110))
 
