@@ -24,7 +24,7 @@ args=(pip compile pyproject.toml --all-extras --generate-hashes --python-version
       --python-platform x86_64-manylinux_2_28 -c scripts/lock-pins.txt
       --custom-compile-command "bash scripts/lock.sh" -o requirements.lock -q)
 # The CPU build of torch lies where pip finds links on this kind of machine; uv is told so.
-for links in ${PIP_FIND_LINKS:-} $(.venv/bin/python -m pip config get global.find-links 2>/dev/null || true); do
+for links in $(printf '%s\n' ${PIP_FIND_LINKS:-} $(.venv/bin/python -m pip config get global.find-links 2>/dev/null || true) | sort -u); do
   [ -d "$links" ] && args+=(--find-links "$links")
 done
 [ -n "${LOCK_DATE:-}" ] && args+=(--exclude-newer "$LOCK_DATE")
