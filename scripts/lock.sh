@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Move requirements.lock on purpose: re-resolve every package (pyproject.toml's ranges, all extras,
+# Move requirements.lock on purpose: re-resolve every package from scratch (--upgrade: the old lock is
+# no preference; pyproject.toml's ranges, all extras,
 # scripts/lock-pins.txt) for CPython 3.11 on Linux x86-64, install the new lock, rerun the
 # reference episodes and DICArt's reference estimates, say how far they moved, then run the suite.
 #
@@ -22,7 +23,7 @@ cp requirements.lock "$work/old.lock"
 
 args=(pip compile pyproject.toml --all-extras --generate-hashes --python-version 3.11
       --python-platform x86_64-manylinux_2_28 -c scripts/lock-pins.txt
-      --custom-compile-command "bash scripts/lock.sh" -o requirements.lock -q)
+      --upgrade --custom-compile-command "bash scripts/lock.sh" -o requirements.lock -q)
 # The CPU build of torch lies where pip finds links on this kind of machine; uv is told so.
 for links in $(printf '%s\n' ${PIP_FIND_LINKS:-} $(.venv/bin/python -m pip config get global.find-links 2>/dev/null || true) | sort -u); do
   [ -d "$links" ] && args+=(--find-links "$links")
