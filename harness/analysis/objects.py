@@ -4,6 +4,12 @@ Wilson 95 % interval, failure classes and the target part's median errors.
 
 Read from the episode records alone (each names its ``instance``), so the breakdown needs
 nothing the run did not write and works on any run, resumed or not.
+
+Beside an ``oracle`` run on the same objects (same task, objects and sensing), each estimator's
+rate per object is set against the oracle's, its ceiling: an object the oracle opens in fewer
+than :data:`FEASIBLE_RATE` of its episodes is ``policy_infeasible`` (the policy cannot open it
+even with perfect poses), shown with the oracle's failure classes and left out of the
+estimator's rate over the feasible objects, never averaged in silently.
 """
 
 from __future__ import annotations
@@ -13,7 +19,7 @@ from collections import Counter
 from collections.abc import Mapping
 from typing import Any
 
-from harness.analysis.compare import run_label
+from harness.analysis.compare import DEFAULTS, SENSING_KEYS, config_of, run_label, scene_id
 from harness.eval.records import EpisodeRecord, Run
 from harness.metrics.stats import summarize, wilson_interval
 
@@ -22,6 +28,8 @@ USER_OBJECT_PREFIX = "urdf/"
 NO_OBJECT = "(none recorded)"
 """The row of episodes that recorded no object (their worker died before the reset)."""
 TARGET_ERRORS = ("rotation_error_deg", "translation_error_m")
+FEASIBLE_RATE = 0.95
+"""The least oracle success rate of an object that counts as one the policy can open."""
 
 
 def spans_user_objects(run: Run) -> bool:
@@ -102,3 +110,87 @@ def objects_markdown(runs: list[Run]) -> list[str]:
                 f"{_fmt(row['rotation_error_deg'])} | {_fmt(row['translation_error_m'])} |"
             )
     return [*md, ""]
+
+
+def _setting(run: Run) -> tuple[str, str, tuple[Any, ...]]:
+    """What must agree for two runs' objects to be compared: task, objects and sensing."""
+    c = config_of(run)
+    return run.summary.task, scene_id(run), tuple(c.get(k, DEFAULTS[k]) for k in SENSING_KEYS)
+
+
+def against_oracle(run: Run, oracle: Run) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """``run``'s objects beside ``oracle``'s (a run of the oracle on the same objects).
+
+    Returns:
+        Rows of ``object``, ``oracle`` and ``estimator`` ((successes, episodes) each; the
+        estimator's is (0, 0) for an object its episodes never drew), ``ratio`` (estimator rate /
+        oracle rate; None where the oracle opened none), ``failures`` (the estimator's),
+        ``feasible`` and ``oracle_failures``; and the totals over the feasible objects:
+        ``estimator`` and ``oracle`` (successes, episodes), ``ratio`` and ``infeasible`` (names).
+    """
+    mine = {row["object"]: row for row in object_breakdown(run) if row["object"] != NO_OBJECT}
+    rows, est, orc, infeasible = [], [0, 0], [0, 0], []
+    for o in object_breakdown(oracle):
+        if o["object"] == NO_OBJECT:
+            continue
+        m = mine.get(o["object"], {"successes": 0, "episodes": 0, "failures": {}})
+        feasible = o["success_rate"] >= FEASIBLE_RATE
+        est_rate = m["successes"] / m["episodes"] if m["episodes"] else None
+        ratio = None if est_rate is None or o["success_rate"] == 0 else est_rate / o["success_rate"]
+        rows.append(
+            {
+                "object": o["object"],
+                "oracle": (o["successes"], o["episodes"]),
+                "estimator": (m["successes"], m["episodes"]),
+                "ratio": ratio,
+                "failures": m["failures"],
+                "feasible": feasible,
+                "oracle_failures": o["failures"],
+            }
+        )
+        if feasible:
+            est[0], est[1] = est[0] + m["successes"], est[1] + m["episodes"]
+            orc[0], orc[1] = orc[0] + o["successes"], orc[1] + o["episodes"]
+        else:
+            infeasible.append(o["object"])
+    total_ratio = (est[0] / est[1]) / (orc[0] / orc[1]) if est[1] and orc[0] else None
+    return rows, {"estimator": tuple(est), "oracle": tuple(orc), "ratio": total_ratio, "infeasible": infeasible}
+
+
+def _share(k: int, n: int) -> str:
+    return f"{k}/{n}" if n else "-"
+
+
+def against_oracle_markdown(runs: list[Run]) -> list[str]:
+    """The report's section setting each estimator's objects beside the oracle's (see the module
+    docstring); empty when no run over user objects has an oracle run beside it."""
+    chosen = [r for r in runs if spans_user_objects(r)]
+    oracles = {_setting(r): r for r in chosen if r.summary.estimator == "oracle"}
+    pairs = [(r, oracles[_setting(r)]) for r in chosen if r.summary.estimator != "oracle" and _setting(r) in oracles]
+    if not pairs:
+        return []
+    md = [
+        "## Success per object against the oracle",
+        "",
+        f"The oracle's rate is the ceiling of each object: one it opens in fewer than {FEASIBLE_RATE:.0%} of its "
+        "episodes is policy_infeasible (shown with the oracle's failures) and left out of the totals.",
+        "",
+        "| task | estimator | object | oracle | estimator | ratio | estimator failures | object |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    totals = []
+    for run, oracle in pairs:
+        rows, total = against_oracle(run, oracle)
+        for row in rows:
+            status = "feasible" if row["feasible"] else f"policy_infeasible ({failure_words(row['oracle_failures'])})"
+            md.append(
+                f"| {run.summary.task} | {run_label(run)} | {row['object']} | {_share(*row['oracle'])} | "
+                f"{_share(*row['estimator'])} | {_fmt(row['ratio'])} | {failure_words(row['failures'])} | {status} |"
+            )
+        (k, n), (ko, no) = total["estimator"], total["oracle"]
+        left = ", ".join(total["infeasible"]) or "none"
+        totals.append(
+            f"- {run.summary.task}, {run_label(run)}: on the feasible objects {_share(k, n)} against the oracle's "
+            f"{_share(ko, no)} (ratio {_fmt(total['ratio'])}); policy_infeasible, left out: {left}"
+        )
+    return [*md, "", *totals, ""]

@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from harness.analysis.compare import CompareError, compare_runs, run_label, scene_of, to_markdown
-from harness.analysis.objects import failure_words, objects_markdown
+from harness.analysis.objects import against_oracle_markdown, failure_words, objects_markdown
 from harness.analysis.sweep import ERROR_OF_KIND, predict_success
 from harness.eval.records import Run, load_run, read_json
 
@@ -84,12 +84,15 @@ def _success_vs_error(runs: list[Run], out: Path) -> list[str]:
         fig, axes = plt.subplots(1, 3, figsize=(14, 3.8))
         rng = np.random.default_rng(0)
         for ax, key in zip(axes, ("translation_error_m", "rotation_error_deg", "axis_angle_error_deg"), strict=True):
+            plotted = 0
             for i, r in enumerate(sub):
                 xs = np.array(r.target_errors(key))
                 ys = np.array([1.0 if e.success else 0.0 for e in r.records]) + rng.uniform(-0.08, 0.08, len(xs))
                 ok = np.isfinite(xs)
+                plotted += int(ok.sum())
                 ax.scatter(np.maximum(xs[ok], 1e-4), ys[ok], s=8, alpha=0.6, label=run_label(r), color=f"C{i}")
-            ax.set_xscale("log")
+            if plotted:  # no episode with an estimate (every one failed): nothing to scale
+                ax.set_xscale("log")
             ax.set_yticks([0, 1], ["failed", "opened"])
             ax.set_xlabel(f"target {key}")
         axes[0].legend(fontsize=6)
@@ -193,6 +196,7 @@ def write_report(run_dirs: list[Path], out: Path, sweep_dirs: list[Path] | None 
         f"![success]({_success_plot(runs, out)})",
         "",
         *objects_markdown(runs),
+        *against_oracle_markdown(runs),
         "## Errors per part and joint",
         "",
     ]

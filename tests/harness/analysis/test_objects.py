@@ -13,7 +13,14 @@ from typing import Any
 import numpy as np
 import pytest
 
-from harness.analysis.objects import NO_OBJECT, object_breakdown, objects_markdown, spans_user_objects
+from harness.analysis.objects import (
+    NO_OBJECT,
+    against_oracle,
+    against_oracle_markdown,
+    object_breakdown,
+    objects_markdown,
+    spans_user_objects,
+)
 from harness.cli import main
 from harness.contract.types import ArticulationEstimate
 from harness.eval.config import EvalConfig, episode_seeds
@@ -174,3 +181,45 @@ def test_no_per_object_section_unless_several_user_objects(tmp_path: Path, insta
     out = tmp_path / "report"
     assert main(["report", str(tmp_path / "run"), "--out", str(out)]) == 0
     assert "Success per object" not in (out / "report.md").read_text()
+
+
+def _outcomes(per_object: dict[str, list[bool]], failure: str) -> list[EpisodeRecord]:
+    """Records of the given successes per object (a failure class ``failure`` otherwise)."""
+    flat = [(o, ok) for o, oks in per_object.items() for ok in oks]
+    return [
+        EpisodeRecord(s, ok, None if ok else failure, None, TIMING, instance=o, target_part="lid")
+        for s, (o, ok) in zip(episode_seeds(0, len(flat)), flat, strict=True)
+    ]
+
+
+def test_objects_the_oracle_cannot_open_are_named_and_left_out_of_the_estimator_s_rate(tmp_path: Path) -> None:
+    oracle = {"urdf/10040": [True] * 20, "urdf/10211": [True] * 19 + [False], "urdf/9960": [True] * 10 + [False] * 10}
+    dicart = {"urdf/10040": [True] * 15 + [False] * 5, "urdf/10211": [True] * 19 + [False], "urdf/9960": [False] * 20}
+    runs = [
+        load_run(_write_run(tmp_path / "oracle", _outcomes(oracle, "timeout"))),
+        load_run(_write_run(tmp_path / "dicart", _outcomes(dicart, "missed_grasp"), estimator="dicart")),
+    ]
+    rows, total = against_oracle(runs[1], runs[0])
+    assert [(r["object"], r["oracle"], r["estimator"], r["feasible"]) for r in rows] == [
+        ("urdf/10040", (20, 20), (15, 20), True),
+        ("urdf/10211", (19, 20), (19, 20), True),
+        ("urdf/9960", (10, 20), (0, 20), False),  # 50 % < 95 %: the policy's limit, not the estimator's
+    ]
+    assert rows[0]["ratio"] == pytest.approx(0.75) and rows[1]["ratio"] == pytest.approx(1.0)
+    assert rows[2]["oracle_failures"] == {"timeout": 10} and rows[0]["failures"] == {"missed_grasp": 5}
+    assert total["estimator"] == (34, 40) and total["oracle"] == (39, 40) and total["infeasible"] == ["urdf/9960"]
+    assert total["ratio"] == pytest.approx((34 / 40) / (39 / 40))
+    md = "\n".join(against_oracle_markdown(runs))
+    assert (
+        "| OpenLaptop-v2 | dicart | urdf/9960 | 10/20 | 0/20 | 0 | missed_grasp 20 | policy_infeasible (timeout 10) |"
+        in md
+    )
+    assert (
+        "on the feasible objects 34/40 against the oracle's 39/40 (ratio 0.8718); policy_infeasible, left out: urdf/9960"
+        in md
+    )
+    out = tmp_path / "report"
+    assert main(["report", str(tmp_path / "oracle"), str(tmp_path / "dicart"), "--out", str(out)]) == 0
+    assert "## Success per object against the oracle" in (out / "report.md").read_text()
+    # without an oracle run on the same objects there is no such section
+    assert against_oracle_markdown(runs[1:]) == []
