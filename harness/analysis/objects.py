@@ -6,10 +6,11 @@ Read from the episode records alone (each names its ``instance``), so the breakd
 nothing the run did not write and works on any run, resumed or not.
 
 Beside an ``oracle`` run on the same objects (same task, objects and sensing), each estimator's
-rate per object is set against the oracle's, its ceiling: an object the oracle opens in fewer
-than :data:`FEASIBLE_RATE` of its episodes is ``policy_infeasible`` (the policy cannot open it
-even with perfect poses), shown with the oracle's failure classes and left out of the
-estimator's rate over the feasible objects, never averaged in silently.
+rate per object is set against the oracle's, its ceiling: an object whose oracle rate lies below
+:data:`FEASIBLE_RATE` with 95 % confidence (the upper end of its Wilson interval) is
+``policy_infeasible`` (the policy cannot open it even with perfect poses), shown with the
+oracle's failure classes and left out of the estimator's rate over the feasible objects, never
+averaged in silently; one unlucky episode of a few does not mark an object.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ NO_OBJECT = "(none recorded)"
 """The row of episodes that recorded no object (their worker died before the reset)."""
 TARGET_ERRORS = ("rotation_error_deg", "translation_error_m")
 FEASIBLE_RATE = 0.95
-"""The least oracle success rate of an object that counts as one the policy can open."""
+"""An object whose oracle success rate is below this with 95 % confidence is policy_infeasible."""
 
 
 def spans_user_objects(run: Run) -> bool:
@@ -134,7 +135,7 @@ def against_oracle(run: Run, oracle: Run) -> tuple[list[dict[str, Any]], dict[st
         if o["object"] == NO_OBJECT:
             continue
         m = mine.get(o["object"], {"successes": 0, "episodes": 0, "failures": {}})
-        feasible = o["success_rate"] >= FEASIBLE_RATE
+        feasible = o["ci95"][1] >= FEASIBLE_RATE  # not shown to lie below it
         est_rate = m["successes"] / m["episodes"] if m["episodes"] else None
         ratio = None if est_rate is None or o["success_rate"] == 0 else est_rate / o["success_rate"]
         rows.append(
@@ -172,8 +173,9 @@ def against_oracle_markdown(runs: list[Run]) -> list[str]:
     md = [
         "## Success per object against the oracle",
         "",
-        f"The oracle's rate is the ceiling of each object: one it opens in fewer than {FEASIBLE_RATE:.0%} of its "
-        "episodes is policy_infeasible (shown with the oracle's failures) and left out of the totals.",
+        "The oracle's rate is the ceiling of each object: one whose oracle rate lies below "
+        f"{FEASIBLE_RATE:.0%} with 95 % confidence (Wilson) is policy_infeasible (shown with the oracle's failures) "
+        "and left out of the totals.",
         "",
         "| task | estimator | object | oracle | estimator | ratio | estimator failures | object |",
         "|---|---|---|---|---|---|---|---|",

@@ -203,8 +203,12 @@ def test_objects_the_oracle_cannot_open_are_named_and_left_out_of_the_estimator_
     assert [(r["object"], r["oracle"], r["estimator"], r["feasible"]) for r in rows] == [
         ("urdf/10040", (20, 20), (15, 20), True),
         ("urdf/10211", (19, 20), (19, 20), True),
-        ("urdf/9960", (10, 20), (0, 20), False),  # 50 % < 95 %: the policy's limit, not the estimator's
+        ("urdf/9960", (10, 20), (0, 20), False),  # 50 %, Wilson upper 0.70 < 95 %: the policy's limit
     ]
+    # one failure in a few episodes does not mark an object; a rate shown to be below 95 % does
+    few = {"urdf/10040": [True] * 12 + [False], "urdf/10211": [True] * 15 + [False] * 5}
+    oracle_few = load_run(_write_run(tmp_path / "few", _outcomes(few, "no_ik_solution")))
+    assert [r["feasible"] for r in against_oracle(oracle_few, oracle_few)[0]] == [True, False]
     assert rows[0]["ratio"] == pytest.approx(0.75) and rows[1]["ratio"] == pytest.approx(1.0)
     assert rows[2]["oracle_failures"] == {"timeout": 10} and rows[0]["failures"] == {"missed_grasp": 5}
     assert total["estimator"] == (34, 40) and total["oracle"] == (39, 40) and total["infeasible"] == ["urdf/9960"]
