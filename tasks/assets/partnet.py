@@ -153,10 +153,11 @@ def _targets(cat: str, tree: UrdfTree, semantics: dict[str, tuple[str, str]], wh
 NO_HANDLE = "the grasp-and-pull policy opens a drawer by its handle, and a flush front gives it nothing to hold"
 
 
-def _handleless(tree: UrdfTree, d: Path, targets: list[Joint], semantics: dict[str, tuple[str, str]]) -> list[Joint]:
+def _handleless(
+    tree: UrdfTree, targets: list[Joint], ids: dict[int, set[str]], semantics: dict[str, tuple[str, str]]
+) -> list[Joint]:
     """The target drawers with no handle (no mesh the dataset names ``handle``); refused when
     every drawer is one: even perfect poses could not open the object."""
-    ids = handle_ids(d)
     bare = [j for j in targets if not handle_groups(tree, j.child, ids, semantics)]
     if bare and len(bare) == len(targets):
         raise UrdfError(
@@ -211,6 +212,7 @@ def infer_mapping(directory: str | Path, category: str | None = None) -> tuple[d
     semantics = read_semantics(d / "semantics.txt")
     missing_meshes(tree, d)
     warnings = drop_empty_meshes(tree, d)
+    ids = handle_ids(d)  # the meshes the dataset names handles
     targets = _targets(cat, tree, semantics, d / "semantics.txt")
     root, top = _root(tree, d, targets)
     body = g.in_root(tree, top, g.part_points(tree, d, top))
@@ -245,7 +247,7 @@ def infer_mapping(directory: str | Path, category: str | None = None) -> tuple[d
             warnings.append(f"the drawer {link} lies behind the closed door {door}: kept closed, not a part")
         closed += [j for j in targets if j.child in hidden]
         targets = [j for j in targets if j.child not in hidden]
-        bare = _handleless(tree, d, targets, semantics)
+        bare = _handleless(tree, targets, ids, semantics)
         warnings += [f"the drawer {j.child} has no handle: kept closed, not a part ({NO_HANDLE})" for j in bare]
         closed += bare
         targets = [j for j in targets if j not in bare]
@@ -283,7 +285,7 @@ def infer_mapping(directory: str | Path, category: str | None = None) -> tuple[d
             "thickness": round(h.thickness, 5),
             "clearance": round(h.clearance, 5),
         }
-        for p, h in handles(tree, d, asset, handle_ids(d), semantics).items()
+        for p, h in handles(tree, d, asset, ids, semantics).items()
     }
     try:
         model_cat = json.loads((d / "meta.json").read_text()).get("model_cat")
