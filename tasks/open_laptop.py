@@ -79,8 +79,8 @@ class OpenLaptopEnv(ArticulatedTaskEnv):
             raise TaskError(f"success_share must be in (0, 1], got {success_share!r}")
         self.success_angle = float(np.deg2rad(success_angle_deg))
         self.success_share = float(success_share)
+        self.success_amount = self.success_angle  # each object's own from _load_scene on
         super().__init__(*args, **kwargs)
-        self.success_amount = self.success_angle
 
     @classmethod
     def check_asset(cls, path: str | os.PathLike[str]) -> None:

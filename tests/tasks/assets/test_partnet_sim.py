@@ -3,6 +3,7 @@ the dataset's dev objects in ../shared/assets/partnet-mobility (skipped when abs
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -103,6 +104,14 @@ def test_a_laptop_whose_hinge_stops_short_succeeds_at_a_share_of_its_range(tmp_p
         qpos[0, i] = float(task._lower[i] + angle)
         task.object.set_qpos(qpos)
         assert bool(task.evaluate()["success"][0]) is success
+    env.close()
+    # a fixed scale: the scene is built once, in the constructor, and the object's angle holds
+    spec = json.loads((d / "apeloop.json").read_text())
+    (d / "apeloop.json").write_text(json.dumps({**spec, "scale": 0.3}))
+    env = gym.make(LAPTOP.task_id, obs_mode="none", asset=str(d), success_share=0.8)
+    for seed in (0, 1):
+        env.reset(seed=seed)
+        assert env.unwrapped.success_amount == pytest.approx(want, abs=1e-6)
     env.close()
     with pytest.raises(TaskError, match=r"success_share must be in \(0, 1\]"):
         gym.make(LAPTOP.task_id, obs_mode="none", success_share=1.5)
