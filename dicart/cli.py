@@ -79,6 +79,18 @@ def _cmd_bench_dicart(args: argparse.Namespace) -> int:
     from dicart import bench
 
     torch.set_num_threads(args.threads)
+    if args.trace:
+        from dicart import trace
+
+        result = trace.run(
+            args.category, args.trace_steps, args.trace_variants, args.observations, args.split, args.checkpoint
+        )
+        print(trace.to_markdown(result))
+        if args.json:
+            Path(args.json).write_text(json.dumps(result, indent=2))
+        if args.plot:
+            trace.plot(result, Path(args.plot))
+        return 0
     r = bench.run(args.category, args.steps, args.hypotheses, args.repeats, args.checkpoint, args.episodes)
     print(
         f"dicart {r['category']}: {r['steps']} reverse steps, {r['hypotheses']} hypothesis(es): median {r['median_s']:.3f} s (min {r['min_s']:.3f}, max {r['max_s']:.3f}) over {r['repeats']} estimates"
@@ -230,6 +242,21 @@ def register(subparsers: Any) -> None:
     p.add_argument("--checkpoint", default=None)
     p.add_argument("--episodes", type=int, default=10, help="closed-loop episodes for the share of episode time")
     p.add_argument("--json", default=None, help="also write the numbers to this file")
+    p.add_argument(
+        "--trace",
+        action="store_true",
+        help="instead: per reverse step, the tokens changed and the anytime estimate's errors (dicart/trace.py)",
+    )
+    p.add_argument("--trace-steps", type=int, nargs="+", default=[10, 100], help="--trace: step counts")
+    p.add_argument(
+        "--trace-variants",
+        nargs="+",
+        default=["flow", "flow-tau0", "commit", "vanilla"],
+        help="--trace: reverse processes",
+    )
+    p.add_argument("--observations", type=int, default=20, help="--trace: rendered observations")
+    p.add_argument("--split", default="val", help="--trace: the split they come from (default val)")
+    p.add_argument("--plot", default=None, help="--trace: also draw the traces into this PNG")
     p.set_defaults(func=_cmd_bench_dicart)
     p = subparsers.add_parser(
         "accuracy", help="a DICArt run's mean and median errors beside the paper's ArtImage numbers"

@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -118,6 +119,21 @@ class LoadedModel:
     diffusion: DiscreteDiffusion
 
 
+@dataclasses.dataclass(frozen=True)
+class Encoded:
+    """One observation as the reverse process needs it (:meth:`DICArtEstimator.encode`)."""
+
+    spec: CategorySpec
+    model: LoadedModel
+    frame: np.ndarray
+    """(3, 3) camera -> model frame."""
+    centroid: np.ndarray
+    """(3,) the cloud's centroid, model frame."""
+    f: torch.Tensor
+    g: torch.Tensor
+    memory: torch.Tensor
+
+
 def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -219,8 +235,8 @@ class DICArtEstimator(Estimator):
         return self._models[spec.name]
 
     @torch.no_grad()
-    def estimate(self, obs: Observation) -> ArticulationEstimate:
-        t0 = time.perf_counter()
+    def encode(self, obs: Observation) -> Encoded:
+        """The observation's cloud in the model's frame and the network's per-observation work."""
         if obs.category not in CATEGORIES:
             raise DICArtEstimatorError(f"dicart: unknown category {obs.category!r}; known: {CATEGORIES.names()}")
         spec: CategorySpec = CATEGORIES.get(obs.category)
@@ -235,32 +251,52 @@ class DICArtEstimator(Estimator):
         x = torch.tensor(pts - centroid, dtype=torch.float32)[None].expand(h, -1, -1)  # (H, N, 3)
         normals = point_normals(torch.tensor(pts, dtype=torch.float32)[None]) if net.config.normals else None
         f, g = net.features(x, None if normals is None else normals.expand(h, -1, -1))
-        memory = net.memory(f)
+        return Encoded(spec, m, frame, centroid, f, g, net.memory(f))
+
+    @torch.no_grad()
+    def sample(
+        self, enc: Encoded, on_step: Callable[[int, torch.Tensor, torch.Tensor, torch.Tensor], None] | None = None
+    ) -> torch.Tensor:
+        """The reverse process's per-token x0 distributions (H, L, K) (``on_step``: see
+        :meth:`~dicart.model.diffusion.DiscreteDiffusion.sample`)."""
+        m = enc.model
         _, probs = m.diffusion.sample(
-            CachedDenoiser(net, memory, g),  # net.denoise, with the per-observation work done once
-            h,
-            net.n_tokens,
+            CachedDenoiser(m.net, enc.memory, enc.g),  # net.denoise, with the per-observation work done once
+            self.hypotheses,
+            m.net.n_tokens,
             self.reverse,
             min(self.steps, m.config.steps),
             self._gen,
             self.tau,
+            on_step,
         )
+        return probs
+
+    @torch.no_grad()
+    def decode(self, enc: Encoded, probs: torch.Tensor, obs: Observation) -> ArticulationEstimate:
+        """The estimate (camera frame) from the per-token distributions ``probs`` (H, L, K)."""
+        m, spec, net = enc.model, enc.spec, enc.model.net
         rot, trans = m.tokenizer.decode_probs(probs.numpy())  # (H, P, 3, 3), (H, P, 3)
-        kin = {k: v.numpy() for k, v in net.kinematics(g).items()}  # (H, J, ...)
-        meta: dict[str, object] = {"hypotheses": h}
+        kin = {k: v.numpy() for k, v in net.kinematics(enc.g).items()}  # (H, J, ...)
+        meta: dict[str, object] = {"hypotheses": self.hypotheses}
         if net.config.slots:  # keep the children the network sees
-            p_child = net.presence(f[:1]).numpy()[0]  # (J,): every hypothesis reads the same cloud
+            p_child = net.presence(enc.f[:1]).numpy()[0]  # (J,): every hypothesis reads the same cloud
             k = child_count(p_child, spec.child_counts)
             rot, trans = rot[:, : k + 1], trans[:, : k + 1]
             kin = {key: _keep_children(key, v, k) for key, v in kin.items()}
             meta["presence"] = [round(float(q), 4) for q in p_child]
-        parts, joints = to_estimate(spec, rot, trans, kin, centroid, net.config.axis_frame, self.coupling)
-        back = make_pose(frame.T, np.zeros(3))  # model -> camera frame
+        parts, joints = to_estimate(spec, rot, trans, kin, enc.centroid, net.config.axis_frame, self.coupling)
+        back = make_pose(enc.frame.T, np.zeros(3))  # model -> camera frame
         est = ArticulationEstimate(
             obs.category,
             tuple(p.transformed(back) for p in parts),
             tuple(j.transformed(back) for j in joints),
             meta,
         )
-        est = est.leveled(obs.up) if self.upright else est
+        return est.leveled(obs.up) if self.upright else est
+
+    def estimate(self, obs: Observation) -> ArticulationEstimate:
+        t0 = time.perf_counter()
+        enc = self.encode(obs)
+        est = self.decode(enc, self.sample(enc), obs)
         return dataclasses.replace(est, diagnostics={"latency_s": time.perf_counter() - t0, **est.diagnostics})

@@ -138,6 +138,7 @@ class DiscreteDiffusion:
         n_steps: int | None = None,
         generator: torch.Generator | None = None,
         tau: float = 1.0,
+        on_step: Callable[[int, torch.Tensor, torch.Tensor, torch.Tensor], None] | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Run the reverse process from x_T ~ q_noise; returns (x0 tokens (B, L), and per token the
         predicted x0 distribution (B, L, K) of the step at which it took its final value).
@@ -153,6 +154,8 @@ class DiscreteDiffusion:
             n_steps: Reverse steps (<= T, evenly spaced; default T).
             generator: Random source.
             tau: ``flow``: scale of the Gumbel noise on the routing confidences (0: none).
+            on_step: Called after every step with (t, x_t, x_s, the predicted x0 distribution
+                (B, L, K) at t): what ``apeloop bench-dicart --trace`` reads.
         """
         if reverse not in REVERSE_PROCESSES:
             raise ConfigError(f"reverse must be one of {REVERSE_PROCESSES}, got {reverse!r}")
@@ -184,6 +187,8 @@ class DiscreteDiffusion:
             # distribution of the step at which the token took its value
             changed = (x_next == x0_hat) if reverse == "flow" else (x_next != x) & (x_next != self.mask_id)
             final = torch.where(changed[..., None], probs, final)
+            if on_step is not None:
+                on_step(t, x, x_next, probs)
             x = x_next
             if s == 0:
                 break

@@ -409,3 +409,25 @@ def test_routing_decodes_every_token_once_alpha_reaches_one() -> None:
     assert decoded == [round(10 * (1 - t / (T * 2))) for t in range(T * 2, 0, -1)]
     assert (x != K).all()
     torch.testing.assert_close(final, rec.probs[-1])  # every token re-decided at the last step
+
+
+def test_the_step_hook_sees_every_step_and_changes_nothing() -> None:
+    diffusion = DiscreteDiffusion(bins=7, steps=10, uniform_mix=0.1)
+
+    def denoiser(xt: torch.Tensor, t: torch.Tensor) -> torch.Tensor:  # unsure, and dependent on x_t and t
+        bins = torch.arange(7, dtype=torch.float32)
+        return torch.sin(bins * (xt[..., None].float() + 1) + t[:, None, None].float())
+
+    seen: list[tuple[int, int, int]] = []
+
+    def hook(t: int, x: torch.Tensor, x_next: torch.Tensor, probs: torch.Tensor) -> None:
+        seen.append((t, int((x != diffusion.mask_id).sum()), int((x_next != diffusion.mask_id).sum())))
+        assert probs.shape == (2, 5, 7)
+
+    for reverse in ("flow", "commit", "vanilla"):
+        seen.clear()
+        plain = diffusion.sample(denoiser, 2, 5, reverse, 4, torch.Generator().manual_seed(3))
+        hooked = diffusion.sample(denoiser, 2, 5, reverse, 4, torch.Generator().manual_seed(3), on_step=hook)
+        assert torch.equal(plain[0], hooked[0]) and torch.equal(plain[1], hooked[1])
+        assert [t for t, _, _ in seen] == [10, 8, 5, 2]  # round(linspace(10, 0, 5)) but the last
+        assert seen[-1][2] == 10  # after the last step every token holds a bin
