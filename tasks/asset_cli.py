@@ -1,6 +1,7 @@
-"""``apeloop asset import DIR`` and ``apeloop asset check DIR``: bring a PartNet-Mobility
-object into the tasks (:mod:`tasks.assets.partnet`) and check it (or every object of a
-collection, :mod:`tasks.assets.collection`) as the task would load it.
+"""``apeloop asset import DIR``, ``apeloop asset check DIR`` and ``apeloop asset split DIR``: bring
+a PartNet-Mobility object into the tasks (:mod:`tasks.assets.partnet`), check it (or every object
+of a collection, :mod:`tasks.assets.collection`) as the task would load it, and split a collection
+into real-train and real-val (:mod:`tasks.assets.real_split`).
 
 Registered by :func:`tasks.cli.register`; importing this module loads no simulator (the check
 imports the task's module when it runs).
@@ -15,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from tasks.assets.partnet import read_semantics
+from tasks.assets.real_split import VAL_SHARE, split_collection
 from tasks.assets.sizing import SIZES
 from tasks.assets.urdf import MAPPING_FILE, UrdfAsset
 from tasks.errors import TaskError
@@ -135,6 +137,15 @@ def _cmd_check(args: argparse.Namespace) -> int:
     return _check(args.dir, categories[0])  # objects of another category are refused there
 
 
+def _cmd_split(args: argparse.Namespace) -> int:
+    result = split_collection(args.dir, args.out, args.val_share, args.category)
+    for cat, halves in result.items():
+        for half, names in halves.items():
+            print(f"{args.out}/{half}/{cat}: {len(names)} objects: {' '.join(names)}")
+    print(f"wrote {args.out}/split.json")
+    return 0
+
+
 def register(subparsers: Any) -> None:
     """Add ``asset import`` and ``asset check`` to an ``argparse`` subparsers action."""
     p = subparsers.add_parser("asset", help="import a PartNet-Mobility object (writes apeloop.json), or check one")
@@ -160,3 +171,15 @@ def register(subparsers: Any) -> None:
     )
     q.add_argument("dir", help="an object's directory, or a collection's (a directory of objects)")
     q.set_defaults(func=_cmd_check)
+    q = sub.add_parser(
+        "split",
+        help="split a collection into OUT/real-train and OUT/real-val by a fixed rule (tasks/assets/real_split.py)",
+        description="Within each category, the objects ranked by the SHA-256 of their directory name; the first "
+        f"round(share * n) are real-val. Each half is a collection of links to the objects' files, by category "
+        "(OUT/real-val/laptop/...), ready for apeloop asset import and apeloop eval --asset.",
+    )
+    q.add_argument("dir", help="a collection: a directory of PartNet-Mobility object directories")
+    q.add_argument("--out", required=True, help="where to write real-train/, real-val/ and split.json")
+    q.add_argument("--val-share", type=float, default=VAL_SHARE, help=f"share held out (default {VAL_SHARE})")
+    q.add_argument("--category", default=None, help="the category of every object (default: each one's meta.json)")
+    q.set_defaults(func=_cmd_split)
