@@ -175,7 +175,7 @@ def register(subparsers: Any) -> None:
         "split",
         help="split a collection into OUT/real-train and OUT/real-val by a fixed rule (tasks/assets/real_split.py)",
         description="Within each category, the objects ranked by the SHA-256 of their directory name; the first "
-        f"round(share * n) are real-val. Each half is a collection of links to the objects' files, by category "
+        "round(share * n) are real-val. Each half is a collection of links to the objects' files, by category "
         "(OUT/real-val/laptop/...), ready for apeloop asset import and apeloop eval --asset.",
     )
     q.add_argument("dir", help="a collection: a directory of PartNet-Mobility object directories")

@@ -37,6 +37,7 @@ from tasks.noise import make_depth_noise
 from tasks.placement import beyond_limits, centre_on_part, episode_instance, episode_object, rest_on_table, seeded_rng
 from tasks.points import DEFAULT_POINTS, object_points, visible_ratios
 from tasks.sensing import CAMERA, CameraTaskEnv, Capture, has_cuda
+from tasks.success import progress as joint_progress
 from tasks.viewpoints import WIDE_VIEWPOINT, CameraRig
 
 # The Panda stands on a pedestal 0.35 m below the table top, just off the table's near edge:
@@ -271,8 +272,7 @@ class ArticulatedTaskEnv(CameraTaskEnv):
 
     def progress(self) -> float:
         """How far the target part has moved from its initial state (m or rad)."""
-        i = self._joint_index[self.target_part]
-        return float(self.joint_states()[i] - self._initial_state[i])
+        return joint_progress(self.joint_states(), self._initial_state, self._joint_index[self.target_part])
 
     @property
     def instance_id(self) -> str:

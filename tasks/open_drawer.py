@@ -12,6 +12,7 @@ from harness.contract import DRAWER
 from harness.contract.geometry import FloatArray
 from tasks.base import ArticulatedTaskEnv
 from tasks.placement import table_pose
+from tasks.success import slide_success
 from tasks.viewpoints import CameraRig
 
 
@@ -85,15 +86,18 @@ class OpenDrawerEnv(ArticulatedTaskEnv):
         return str(self.asset.part_names[1 + int(rng.integers(len(self.asset.part_names) - 1))])
 
     def evaluate(self) -> dict[str, torch.Tensor]:
-        delta = self.joint_states() - self._initial_state
-        target = self._joint_index[self.target_part]
-        others = np.delete(np.abs(delta), target)
-        other_motion = float(others.max()) if others.size else 0.0
         info = self._info_arrays()
         unstable = bool(info["unstable"][0])  # a blow-up is never a success
-        success = delta[target] >= self.success_amount and other_motion <= self.other_tolerance and not unstable
+        success, other_motion = slide_success(
+            self.joint_states(),
+            self._initial_state,
+            self._joint_index[self.target_part],
+            self.success_amount,
+            self.other_tolerance,
+            unstable,
+        )
         return {
-            "success": torch.tensor([bool(success)]),
+            "success": torch.tensor([success]),
             "fail": torch.tensor([unstable]),
             "other_motion": torch.tensor([other_motion]),
             **info,

@@ -15,6 +15,7 @@ from tasks.assets.collection import load_user_assets
 from tasks.base import ArticulatedTaskEnv
 from tasks.errors import TaskError
 from tasks.placement import table_pose
+from tasks.success import angle_success
 from tasks.viewpoints import CameraRig
 
 DEFAULT_SHARE = 0.9
@@ -115,7 +116,7 @@ class OpenLaptopEnv(ArticulatedTaskEnv):
         info = self._info_arrays()
         unstable = bool(info["unstable"][0])  # a blow-up is never a success
         return {
-            "success": torch.tensor([angle >= self.success_amount and not unstable]),
+            "success": torch.tensor([angle_success(angle, self.success_amount, unstable)]),
             "fail": torch.tensor([unstable]),
             "lid_angle": torch.tensor([angle]),
             **info,

@@ -242,9 +242,8 @@ def _cmd_curve(args: Any) -> int:
     if args.asset is not None and len(args.task) != 1:
         raise RegistryError("--asset holds objects of one category: give the one --task that opens them")
     out = Path(args.out)
-    data: dict[str, Any] = {}
     for task in args.task:
-        data[task] = run_curve(
+        result = run_curve(
             task,
             args.estimator,
             axes,
@@ -259,9 +258,10 @@ def _cmd_curve(args: Any) -> int:
                 f"{n}: {e['successes']}/{e['episodes']}, estimate {e['estimate_s']:.3f} s", flush=True
             ),
         )
-        print(to_markdown(task, data[task]) + "\n")
-    plot(data, out / "curve.png")
-    (out / "curve.md").write_text("\n\n".join(to_markdown(t, c) for t, c in data.items()) + "\n")
+        print(to_markdown(task, result) + "\n")
+    everything = read_json(out / "curve.json")  # this call's tasks and those of earlier calls into OUT
+    plot(everything, out / "curve.png")
+    (out / "curve.md").write_text("\n\n".join(to_markdown(t, c) for t, c in everything.items()) + "\n")
     print(f"wrote {out}/curve.json, curve.md, curve.png")
     return 0
 

@@ -20,8 +20,8 @@ import json
 from collections.abc import Iterable
 from pathlib import Path
 
-from tasks.assets.urdf import MAPPING_FILE
 from tasks.assets.partnet import read_category
+from tasks.assets.urdf import MAPPING_FILE
 from tasks.errors import TaskError
 
 VAL_SHARE = 0.3
@@ -65,7 +65,9 @@ def split_collection(
         for half, names in halves.items():
             for name in names:
                 _link_object(src / name, out / half / cat / name)
-    (out / "split.json").write_text(json.dumps({"source": str(src), "val_share": val_share, "split": result}, indent=1) + "\n")
+    (out / "split.json").write_text(
+        json.dumps({"source": str(src), "val_share": val_share, "split": result}, indent=1) + "\n"
+    )
     return result
 
 

@@ -110,3 +110,16 @@ def test_a_long_bar_seen_a_few_degrees_off_is_grasped_at_its_front_where_it_is_g
     local = transform_points(np.linalg.inv(POSE), seen.grasp[None])[0]
     assert local[0] == pytest.approx(PANEL_X + 0.02, abs=0.004)  # on the bar, not 1-2 cm in front of it
     assert abs(local[1]) < 0.01
+
+
+def test_a_handle_beyond_the_estimated_face_is_a_neighbours_and_never_taken() -> None:
+    """A flush drawer with the drawer below it in view: the only handle in the search window is
+    the neighbour's, centred 2 cm below the estimated face's lower edge; it is not this drawer's."""
+    off = POSE @ make_pose(None, [0.0, 0.0, -0.06])  # estimate slid 6 cm towards the drawer below
+    points = _world(_front(handle=False, neighbour=True))
+    assert find_handle(points, off, E) is None
+    # the same handle, 1 cm inside the estimated face, is taken: the window does hold it
+    inside = POSE @ make_pose(None, [0.0, 0.0, -0.085])
+    seen = find_handle(points, inside, E)
+    assert seen is not None
+    assert (transform_points(np.linalg.inv(POSE), seen.grasp[None])[0])[2] == pytest.approx(-2 * E[2], abs=0.01)

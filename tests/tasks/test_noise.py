@@ -40,3 +40,22 @@ def test_no_noise_is_an_exact_copy() -> None:
     np.testing.assert_array_equal(out, depth)
     assert out is not depth
     assert rng.random() == np.random.default_rng(0).random()  # draws nothing
+
+
+def test_the_depth_noise_grows_with_the_square_of_depth() -> None:
+    """A structured-light camera's depth error grows as z^2 (the disparity error is constant):
+    twice as far, four times the noise, for the model's Gaussian term and for the preset."""
+    from tasks.noise import DepthNoise
+
+    gaussian = DepthNoise("gaussian", sigma_at_1m=0.004)
+    for model, at_1m in ((gaussian, 0.004), (make_depth_noise("realistic"), None)):
+        spread = {}
+        for z in (0.5, 1.0, 2.0):
+            depth = np.full((200, 200), z, np.float32)
+            out = model.apply(depth, np.random.default_rng(7))
+            valid = out > 0
+            spread[z] = float(np.std(out[valid] - depth[valid]))
+        if at_1m is not None:
+            assert spread[1.0] == pytest.approx(at_1m, rel=0.03)
+        assert spread[2.0] / spread[1.0] == pytest.approx(4.0, rel=0.1), (model.name, spread)
+        assert spread[1.0] / spread[0.5] == pytest.approx(4.0, rel=0.15), (model.name, spread)

@@ -310,6 +310,22 @@ def test_scale_ranges_are_real_sizes_cut_to_the_robots_reach() -> None:
     assert s_lo < s_hi < hi / 1.2
 
 
+PANDA_REACH_M = 0.66
+"""The highest drawer centre above the table that the Panda on its pedestal was measured to plan
+(every drawer up to 0.66 m in the task's placements): a fact of the robot, not of the importer."""
+
+
+def test_an_imported_tall_cabinet_keeps_its_top_drawer_within_the_arms_reach(tmp_path: Path) -> None:
+    """The fixture's cabinet is 1.2 tall with its top drawers' centres 0.45 above its middle: 1.05
+    above its bottom, which stands on the table. At the largest scale the import allows, the
+    top drawer must stay within the arm's measured reach; at real cabinet heights it would not."""
+    asset = load_urdf_asset(_imported(write_cabinet(tmp_path / "tall")))
+    assert asset.scale_range is not None
+    top_at_largest = (0.6 + max(y for _, y, _ in DRAWERS.values())) * asset.scale_range[1]
+    assert top_at_largest <= PANDA_REACH_M
+    assert 1.05 * SIZES["drawer"][2][1] / 1.2 > PANDA_REACH_M  # the cut is what keeps it there
+
+
 def test_what_is_not_one_object_s_directory_is_said_for_what_it_is(tmp_path: Path) -> None:
     with pytest.raises(UrdfError, match="laptop: no such directory"):
         infer_mapping(tmp_path / "laptop")

@@ -1,0 +1,33 @@
+"""What decides an episode in the tasks' own terms: progress and success from joint states.
+
+The tasks' ``evaluate`` reads the simulator and calls these; they take plain numbers so that the
+rules themselves are tested (and mutation-tested) without a simulator.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+
+def progress(states: ArrayLike, initial: ArrayLike, index: int) -> float:
+    """How far joint ``index`` has moved from the episode's initial state (m or rad)."""
+    return float(np.asarray(states, dtype=np.float64)[index] - np.asarray(initial, dtype=np.float64)[index])
+
+
+def slide_success(
+    states: ArrayLike, initial: ArrayLike, index: int, amount: float, other_tolerance: float, unstable: bool
+) -> tuple[bool, float]:
+    """(success, the largest motion of any other joint): joint ``index`` opened by at least
+    ``amount`` from its initial state, no other joint moved by more than ``other_tolerance``, and
+    the simulation did not blow up."""
+    delta = np.asarray(states, dtype=np.float64) - np.asarray(initial, dtype=np.float64)
+    others = np.delete(np.abs(delta), index)
+    other_motion = float(others.max()) if others.size else 0.0
+    return bool(delta[index] >= amount and other_motion <= other_tolerance and not unstable), other_motion
+
+
+def angle_success(angle: float, amount: float, unstable: bool) -> bool:
+    """A hinge at ``angle`` (rad from closed) counts as opened when it reaches ``amount`` and the
+    simulation did not blow up."""
+    return bool(angle >= amount and not unstable)
