@@ -14,16 +14,8 @@ ground truth. It plans a whole episode up front as joint-space segments solved w
   and push it along an arc about the estimated hinge (axis through its pivot) up to
   ``lid_target_deg`` beyond which the task counts as done.
 
-Each failed episode gets one of :data:`FAILURE_CLASSES`:
-
-- ``no_ik_solution``: no approach the strategy allows has an IK solution (nothing moved);
-- ``collision``: the hand ended more than 3 cm from the grasp point it was sent to (something
-  blocked it);
-- ``missed_grasp``: drawers: the fingers closed on nothing (gap under 2 mm after closing);
-  lids: the lid moved less than 5 degrees;
-- ``grasp_slipped``: drawers: the fingers held the handle after closing, then lost it while
-  pulling;
-- ``timeout``: anything else that did not open the part in time.
+Each failed episode gets one of :data:`~policies.outcome.FAILURE_CLASSES`
+(:func:`policies.outcome.classify`).
 """
 
 from __future__ import annotations
@@ -39,13 +31,10 @@ from harness.contract import ArticulationEstimate, Goal, Observation, Outcome, P
 from harness.contract.geometry import FloatArray, axis_angle_matrix, invert_pose, make_pose
 from policies.handles import find_handle
 from policies.ik import PandaIk
+from policies.outcome import FAILURE_CLASSES, GRASP_MISS_GAP, classify
 
-FAILURE_CLASSES: tuple[str, ...] = ("no_ik_solution", "collision", "missed_grasp", "grasp_slipped", "timeout")
 GRIPPER_OPEN, GRIPPER_HALF, GRIPPER_CLOSED = 1.0, 0.4, -1.0  # normalised pd_joint_pos gripper actions
-GRASP_MISS_GAP = 0.002  # m: a finger gap below this after closing holds nothing
 GRASP_HOLD_GAP = 0.003  # m: a gap above this after closing holds the handle
-COLLISION_DISTANCE = 0.03  # m: the hand this far from its grasp point was blocked
-LID_MOVED_DEG = 5.0  # a lid moved less than this was never caught
 
 
 @dataclasses.dataclass(frozen=True)
@@ -196,19 +185,10 @@ class GraspPullPolicy(Policy):
         """The failure class (see the module docstring) and the grasp tracking error."""
         if self._plan is None:
             raise PolicyError("outcome() before start()", failure="no_ik_solution")
-        diagnostics = {"grasp_tracking_error_m": self._grasp_error}
-        if success:
-            return Outcome(None, diagnostics)
-        if self._grasp_error is not None and self._grasp_error > COLLISION_DISTANCE:
-            return Outcome("collision", diagnostics)
-        if self._plan.strategy == "pull":
-            if self._gap_after_grasp is not None and self._gap_after_grasp < GRASP_MISS_GAP:
-                return Outcome("missed_grasp", diagnostics)
-            if self._slipped:
-                return Outcome("grasp_slipped", diagnostics)
-        elif max(progress, default=0.0) < np.deg2rad(LID_MOVED_DEG):
-            return Outcome("missed_grasp", diagnostics)
-        return Outcome("timeout", diagnostics)
+        failure = classify(
+            success, self._plan.strategy, progress, self._grasp_error, self._gap_after_grasp, self._slipped
+        )
+        return Outcome(failure, {"grasp_tracking_error_m": self._grasp_error})
 
     # ------------------------------------------------------------------ planning
 

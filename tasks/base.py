@@ -34,8 +34,9 @@ from tasks.assets.splits import make_instance, split_size
 from tasks.assets.urdf import UrdfAsset
 from tasks.errors import TaskError
 from tasks.noise import make_depth_noise
-from tasks.placement import beyond_limits, centre_on_part, episode_instance, episode_object, rest_on_table, seeded_rng
+from tasks.placement import beyond_limits, centre_on_part, episode_instance, episode_object, seeded_rng
 from tasks.points import DEFAULT_POINTS, object_points, visible_ratios
+from tasks.resting import rest_on_table
 from tasks.sensing import CAMERA, CameraTaskEnv, Capture, has_cuda
 from tasks.success import progress as joint_progress
 from tasks.viewpoints import WIDE_VIEWPOINT, CameraRig
@@ -43,8 +44,7 @@ from tasks.viewpoints import WIDE_VIEWPOINT, CameraRig
 # The Panda stands on a pedestal 0.35 m below the table top, just off the table's near edge:
 # from there its hand points horizontally at handles 0.15-0.55 m above the table.
 ROBOT_BASE = np.array([-0.615, 0.0, -0.35])
-# A retracted start pose (TCP about 0.3 m above the table's near edge, pointing down), so the
-# arm does not stand between the camera and the object when the estimator looks.
+# A retracted start pose (TCP 0.3 m above the table's near edge, pointing down), out of the camera's view.
 PANDA_REST = np.array([0.0, -0.609, 0.0, -1.795, 0.0, 1.186, np.pi / 4, 0.04, 0.04])
 TABLE_HALF = np.array([0.625, 0.9, 0.02])
 TABLE_CENTRE_X = 0.175  # the table spans x in [-0.45, 0.8]; the robot stands off its near edge
