@@ -8,7 +8,8 @@ Layout (see ``dicart/README.md`` for the recipe and its measurements):
 - :mod:`dicart.estimator`: the apeloop estimator (observation in, estimate out);
 - :mod:`dicart.data`: ``apeloop gen-data``, training samples rendered from the tasks;
 - :mod:`dicart.trainer`: ``apeloop train``;
-- :mod:`dicart.bench`, :mod:`dicart.paper`: ``apeloop bench-dicart`` and ``apeloop accuracy``;
+- :mod:`dicart.bench`, :mod:`dicart.trace`, :mod:`dicart.paper`: ``apeloop bench-dicart`` (its
+  ``--trace``) and ``apeloop accuracy``;
 - :mod:`dicart.cli`: the subcommands; :mod:`dicart.errors`: :class:`DICArtError` and its subclasses.
 
 The names below are imported on first use, so ``import dicart`` (and the command line's

@@ -14,6 +14,7 @@ import statistics
 import time
 from typing import Any
 
+from dicart.checkpoint import DEFAULT_STEPS
 from dicart.errors import ConfigError
 from dicart.estimator import DICArtEstimator
 from harness.contract import CATEGORIES
@@ -21,7 +22,7 @@ from harness.contract import CATEGORIES
 
 def run(
     category: str,
-    steps: int = 100,
+    steps: int = DEFAULT_STEPS,
     hypotheses: int = 1,
     repeats: int = 20,
     checkpoint: str | None = None,

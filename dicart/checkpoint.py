@@ -42,6 +42,16 @@ def _from_dict(cls: type[C], d: Mapping[str, Any]) -> C:
         raise ConfigError(f"{cls.__name__}: {exc}; valid keys: {fields}") from exc
 
 
+DEFAULT_STEPS = 5
+"""Reverse steps of the shipped default, chosen on the procedural validation split (``apeloop
+curve --vary steps=1,2,3,5,10,20,50,100 --split val``, 50 episodes a point, both categories):
+success and the mean target errors at every step count from 1 to 100 lay inside the 100-step
+run's intervals, and the estimate's share of an episode fell from 42-45 % at 100 steps to 10-11 %
+at 5. Five is the cheapest count at which the reverse process still routes and revises tokens
+over several steps (at 1 step it is a one-shot prediction from all-[MASK] tokens), with a third of
+the 15 % latency budget left for a slower machine; ``dicart/README.md`` has the curve."""
+
+
 @dataclasses.dataclass(frozen=True)
 class NetConfig:
     """Network sizes and inputs (see :class:`dicart.model.DICArtNet`). The defaults are the

@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from dicart.checkpoint import TrainConfig
+from dicart.checkpoint import DEFAULT_STEPS, TrainConfig
 from dicart.data import FAMILY_SEED_OFFSET, SEED_BASE
 from dicart.frames import FRAMES
 from harness.contract import CATEGORIES
@@ -235,7 +235,9 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=_cmd_train)
     p = subparsers.add_parser("bench-dicart", help="median DICArt estimate latency on rendered observations")
     p.add_argument("--category", default="drawer", choices=categories)
-    p.add_argument("--steps", type=int, default=100)
+    p.add_argument(
+        "--steps", type=int, default=DEFAULT_STEPS, help=f"reverse steps (default {DEFAULT_STEPS}, the estimator's)"
+    )
     p.add_argument("--hypotheses", type=int, default=1)
     p.add_argument("--repeats", type=int, default=20)
     p.add_argument("--threads", type=int, default=2)

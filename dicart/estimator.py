@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dicart.checkpoint import TrainConfig
+from dicart.checkpoint import DEFAULT_STEPS, TrainConfig
 from dicart.errors import DICArtError, DICArtEstimatorError
 from dicart.frames import model_rotation
 from dicart.model import (
@@ -143,7 +143,7 @@ class DICArtEstimator(Estimator):
 
     Args:
         checkpoint: Model file; default ``dicart/checkpoints/<category>.pt``.
-        steps: Reverse diffusion steps (at most the checkpoint's T).
+        steps: Reverse diffusion steps (at most the checkpoint's T; default :data:`DEFAULT_STEPS`).
         hypotheses: Samples per observation, aggregated (rotation mean on SO(3), mean translation).
         reverse: ``flow`` (the flow decider, routing by confidence), ``commit`` (the paper's
             equations as written: under [MASK] noise an argmax commitment) or ``vanilla``
@@ -162,7 +162,7 @@ class DICArtEstimator(Estimator):
     def __init__(
         self,
         checkpoint: str | None = None,
-        steps: int = 100,
+        steps: int = DEFAULT_STEPS,
         hypotheses: int = 1,
         reverse: str = "flow",
         tau: float = 1.0,
@@ -278,7 +278,7 @@ class DICArtEstimator(Estimator):
         m, spec, net = enc.model, enc.spec, enc.model.net
         rot, trans = m.tokenizer.decode_probs(probs.numpy())  # (H, P, 3, 3), (H, P, 3)
         kin = {k: v.numpy() for k, v in net.kinematics(enc.g).items()}  # (H, J, ...)
-        meta: dict[str, object] = {"hypotheses": self.hypotheses}
+        meta: dict[str, object] = {"hypotheses": self.hypotheses, "reverse_steps": min(self.steps, m.config.steps)}
         if net.config.slots:  # keep the children the network sees
             p_child = net.presence(enc.f[:1]).numpy()[0]  # (J,): every hypothesis reads the same cloud
             k = child_count(p_child, spec.child_counts)
