@@ -28,7 +28,7 @@ USER_OBJECT_PREFIX = "urdf/"
 """How the instance ids of user objects begin (``urdf/<directory name>``)."""
 NO_OBJECT = "(none recorded)"
 """The row of episodes that recorded no object (their worker died before the reset)."""
-TARGET_ERRORS = ("rotation_error_deg", "translation_error_m")
+TARGET_ERRORS = ("rotation_error_deg", "translation_error_m", "front_error_m")
 FEASIBLE_RATE = 0.95
 """An object whose oracle success rate is below this with 95 % confidence is policy_infeasible."""
 

@@ -28,7 +28,7 @@ from harness.eval.records import Run, load_run
 from harness.eval.runner import run_eval, write_json_atomic
 from harness.metrics.stats import bootstrap_ci
 
-ERRORS = {"rot_deg": "rotation_error_deg", "trans_m": "translation_error_m"}
+ERRORS = {"rot_deg": "rotation_error_deg", "trans_m": "translation_error_m", "front_m": "front_error_m"}
 """The target errors of a point: its name in ``curve.json`` and the record's error key."""
 
 
@@ -111,7 +111,9 @@ def against(point: Mapping[str, Any], reference: Mapping[str, Any]) -> dict[str,
     (a success at least the reference's also counts: better is never outside)."""
     out = {"success": point["success_rate"] >= reference["success_ci95"][0]}
     for name in ERRORS:
-        out[name] = point[name]["mean"]["value"] <= reference[name]["mean"]["ci95"][1]
+        value, upper = point[name]["mean"]["value"], reference[name]["mean"]["ci95"][1]
+        if math.isfinite(value) and math.isfinite(upper):  # errors no record of either measured are not compared
+            out[name] = value <= upper
     return out
 
 
@@ -182,6 +184,7 @@ def to_markdown(task: str, curve: Mapping[str, Any]) -> str:
         row = (
             f"| {name} | {p['successes']}/{p['episodes']} [{lo:.2f}, {hi:.2f}] | {_fmt(p['rot_deg']['mean'], 2)} "
             f"| {_fmt(p['rot_deg']['median'], 2)} | {_fmt(p['trans_m']['mean'], 4)} | {_fmt(p['trans_m']['median'], 4)} "
+            f"| {_fmt(p['front_m']['mean'], 4) if 'front_m' in p else '-'} "
             f"| {max(p['rot_deg']['failed'], p['trans_m']['failed'])} | {p['estimate_s']:.3f} | {p['episode_share']:.1%} |"
         )
         if curve.get("reference"):

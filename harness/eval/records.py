@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from harness.contract.errors import ContractError
 from harness.contract.types import ArticulationEstimate
 from harness.eval.jsonfiles import ResultsError, jsonable, read_json
-from harness.metrics.pose import ArticulationErrors
+from harness.metrics.pose import ArticulationErrors, articulation_errors
 
 SCHEMA_VERSION = 1
 """Version of the record and summary layout; bump it with a reader for the old one."""
@@ -54,6 +54,28 @@ _OPTIONAL = (
     "progress",
     "previous_attempts",
 )
+
+
+def _with_front_errors(
+    errors: ArticulationErrors | None, estimate: ArticulationEstimate | None, gt: ArticulationEstimate | None
+) -> ArticulationErrors | None:
+    """``errors`` with the parts' front errors filled in from the record's own estimate and ground
+    truth where a record written before they were measured lacks them (every other error kept)."""
+    if (
+        errors is None
+        or estimate is None
+        or gt is None
+        or all(e.front_error_m is not None for e in errors.parts.values())
+    ):
+        return errors
+    measured = articulation_errors(estimate, gt).parts
+    parts = {
+        k: e
+        if e.front_error_m is not None or k not in measured
+        else dataclasses.replace(e, front_error_m=measured[k].front_error_m)
+        for k, e in errors.parts.items()
+    }
+    return ArticulationErrors(parts, errors.joints)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -109,13 +131,17 @@ class EpisodeRecord:
             raise ResultsError(f"diagnostics {clash} would overwrite the episode record's own fields; rename them")
 
     def target_error(self, key: str) -> float:
-        """The error ``key`` on the target part (rotation/translation) or its joint (axis,
-        state); +inf when there is no estimate or no such value."""
+        """The error ``key`` on the target part (rotation, translation, front) or its joint (axis,
+        state); +inf when there is no estimate or no such value, nan for a front error in a
+        record written before it was measured."""
         if self.errors is None or self.target_part is None:
             return math.inf
-        if key in ("rotation_error_deg", "translation_error_m"):
+        if key in ("rotation_error_deg", "translation_error_m", "front_error_m"):
             part = self.errors.parts.get(self.target_part)
-            return math.inf if part is None else float(getattr(part, key))
+            if part is None:
+                return math.inf
+            value = getattr(part, key)
+            return math.nan if value is None else float(value)
         joint = self.errors.joints.get(self.target_part)
         value = None if joint is None else getattr(joint, key)
         return math.inf if value is None else float(value)
@@ -144,6 +170,9 @@ class EpisodeRecord:
         if isinstance(d["seed"], bool) or not isinstance(d["seed"], int) or not isinstance(d["success"], bool):
             raise ResultsError(f"episode record has a bad seed or success: {d['seed']!r}, {d['success']!r}")
         try:
+            ground_truth = None if d.get("ground_truth") is None else ArticulationEstimate.from_dict(d["ground_truth"])
+            estimate = None if d.get("estimate") is None else ArticulationEstimate.from_dict(d["estimate"])
+            errors = None if d.get("errors") is None else ArticulationErrors.from_dict(d["errors"])
             return cls(
                 seed=d["seed"],
                 success=d["success"],
@@ -153,13 +182,11 @@ class EpisodeRecord:
                 instance=d.get("instance"),
                 target_part=d.get("target_part"),
                 success_amount=d.get("success_amount"),
-                ground_truth=None
-                if d.get("ground_truth") is None
-                else ArticulationEstimate.from_dict(d["ground_truth"]),
+                ground_truth=ground_truth,
                 camera_extrinsics=None if d.get("camera_extrinsics") is None else np.asarray(d["camera_extrinsics"]),
                 visible_ratio=d.get("visible_ratio"),
-                estimate=None if d.get("estimate") is None else ArticulationEstimate.from_dict(d["estimate"]),
-                errors=None if d.get("errors") is None else ArticulationErrors.from_dict(d["errors"]),
+                estimate=estimate,
+                errors=_with_front_errors(errors, estimate, ground_truth),
                 plan=d.get("plan"),
                 trace=d.get("trace"),
                 steps=d.get("steps"),

@@ -12,7 +12,7 @@ from harness.eval.config import EvalConfig
 from harness.eval.records import EpisodeRecord, MetricSummary, RunSummary
 from harness.metrics.stats import summarize, wilson_interval
 
-PART_METRICS = ("rotation_error_deg", "translation_error_m")
+PART_METRICS = ("rotation_error_deg", "translation_error_m", "front_error_m")
 JOINT_METRICS = ("axis_angle_error_deg", "axis_distance_error_m", "state_error")
 TIMING_KEYS = ("estimate_s", "policy_s", "sim_s", "episode_s")
 NOT_APPLICABLE = MetricSummary(None, None, 0, 0)
@@ -59,6 +59,8 @@ def summarize_run(records: Sequence[EpisodeRecord], config: EvalConfig, provenan
         for r in records:
             if name in own_parts(r):
                 e = None if r.errors is None else r.errors.parts.get(name)
+                if e is not None and getattr(e, key) is None:
+                    continue  # a record from before the metric existed: not measured, not failed
                 out.append(None if e is None else float(getattr(e, key)))
         return out
 
@@ -91,6 +93,7 @@ def summarize_run(records: Sequence[EpisodeRecord], config: EvalConfig, provenan
         metrics={
             "rotation_error_deg": pooled(parts, part_values, "rotation_error_deg"),
             "translation_error_m": pooled(parts, part_values, "translation_error_m"),
+            "front_error_m": pooled(parts, part_values, "front_error_m"),
             "axis_angle_error_deg": pooled(joints, joint_values, "axis_angle_error_deg"),
             "axis_distance_error_m": pooled(revolute, joint_values, "axis_distance_error_m"),
             "state_error": pooled(joints, joint_values, "state_error"),

@@ -31,6 +31,7 @@ Row = dict[str, Scalar]
 TARGET_ERRORS = (
     "rotation_error_deg",
     "translation_error_m",
+    "front_error_m",
     "axis_angle_error_deg",
     "axis_distance_error_m",
     "state_error",

@@ -58,10 +58,15 @@ class PartErrors:
     Attributes:
         rotation_error_deg: Geodesic rotation error, degrees.
         translation_error_m: Distance between the box centres, metres.
+        front_error_m: Distance between the centres of the boxes' front (+x) faces, metres
+            (:func:`front_centre`): the drawer's front and the lid's free edge, the face the
+            camera sees and the policy grasps, where a closed drawer's hidden depth does not
+            count. None in records written before it was measured.
     """
 
     rotation_error_deg: float
     translation_error_m: float
+    front_error_m: float | None = None
 
     @property
     def within_5deg_5cm(self) -> bool:
@@ -100,6 +105,7 @@ class ArticulationErrors:
                 k: {
                     "rotation_error_deg": v.rotation_error_deg,
                     "translation_error_m": v.translation_error_m,
+                    "front_error_m": v.front_error_m,
                     "within_5deg_5cm": v.within_5deg_5cm,
                 }
                 for k, v in self.parts.items()
@@ -112,7 +118,11 @@ class ArticulationErrors:
         """Inverse of :meth:`to_dict` (``within_5deg_5cm`` is recomputed)."""
         return cls(
             {
-                k: PartErrors(float(v["rotation_error_deg"]), float(v["translation_error_m"]))
+                k: PartErrors(
+                    float(v["rotation_error_deg"]),
+                    float(v["translation_error_m"]),
+                    None if v.get("front_error_m") is None else float(v["front_error_m"]),
+                )
                 for k, v in d["parts"].items()
             },
             {
@@ -124,6 +134,13 @@ class ArticulationErrors:
                 for k, v in d["joints"].items()
             },
         )
+
+
+def front_centre(pose: ArrayLike, extents: ArrayLike) -> np.ndarray:
+    """(3,) the centre of a part box's front (+x) face: ``pose`` (4, 4) applied to
+    (``extents[0]``, 0, 0), with ``extents`` the box half-sizes."""
+    t = np.asarray(pose, dtype=np.float64)
+    return t[:3, 3] + t[:3, 0] * float(np.asarray(extents, dtype=np.float64)[0])
 
 
 def articulation_errors(est: ArticulationEstimate, gt: ArticulationEstimate) -> ArticulationErrors:
@@ -138,7 +155,9 @@ def articulation_errors(est: ArticulationEstimate, gt: ArticulationEstimate) -> 
         if ep is None:
             continue
         parts[gp.name] = PartErrors(
-            rotation_error_deg(ep.pose[:3, :3], gp.pose[:3, :3]), translation_error_m(ep.pose[:3, 3], gp.pose[:3, 3])
+            rotation_error_deg(ep.pose[:3, :3], gp.pose[:3, :3]),
+            translation_error_m(ep.pose[:3, 3], gp.pose[:3, 3]),
+            translation_error_m(front_centre(ep.pose, ep.extents), front_centre(gp.pose, gp.extents)),
         )
     joints: dict[str, JointErrors] = {}
     est_joints = {j.child: j for j in est.joints}

@@ -61,7 +61,7 @@ def test_the_drawer_info_measures_progress_from_the_start_and_a_blow_up_is_no_su
         _set(base, base.target_part, 100.0)  # far past the slide's end: what a blow-up leaves
         info = base.evaluate()
         assert bool(info["unstable"][0]) and bool(info["fail"][0]) and not bool(info["success"][0])
-        obs, reward, terminated, truncated, info = env.step(torch.zeros(env.action_space.shape))
+        info = env.step(torch.zeros(env.action_space.shape))[4]
         assert not bool(info["success"][0])
     finally:
         env.close()

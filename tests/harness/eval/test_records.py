@@ -3,6 +3,7 @@ target error of a failed estimate, the JSON readers' messages, loading a run dir
 
 from __future__ import annotations
 
+import dataclasses
 import gzip
 import json
 import math
@@ -14,6 +15,7 @@ import numpy as np
 import pytest
 
 from harness.contract import ArticulationEstimate, ContractError
+from harness.contract.geometry import make_pose
 from harness.eval.config import EvalConfig
 from harness.eval.records import (
     SCHEMA_VERSION,
@@ -28,7 +30,7 @@ from harness.eval.records import (
     read_json,
 )
 from harness.eval.summary import summarize_run
-from harness.metrics import ArticulationErrors, JointErrors, PartErrors
+from harness.metrics import ArticulationErrors, JointErrors, PartErrors, articulation_errors
 
 pytestmark = pytest.mark.unit
 
@@ -218,7 +220,7 @@ def _record(seed: int, success: bool, trans: float | None, gt: ArticulationEstim
         None
         if trans is None
         else ArticulationErrors(
-            {p.name: PartErrors(1.0, trans) for p in gt.parts},
+            {p.name: PartErrors(1.0, trans, trans) for p in gt.parts},
             {j.child: JointErrors(2.0, None, 0.01) for j in gt.joints},
         )
     )
@@ -395,3 +397,31 @@ def test_earlier_attempts_round_trip() -> None:
     assert d["previous_attempts"] == attempts
     assert EpisodeRecord.from_dict(d).previous_attempts == attempts
     assert "previous_attempts" not in EpisodeRecord(4, True, None, None, TIMING).to_dict()
+
+
+def test_a_record_from_before_front_errors_gets_them_from_its_own_estimate_and_ground_truth() -> None:
+    gt = _gt()
+    est = ArticulationEstimate(
+        gt.category,
+        tuple(dataclasses.replace(p, pose=p.pose @ make_pose(None, [0.03, 0.0, 0.0])) for p in gt.parts),
+        gt.joints,
+    )
+    new = EpisodeRecord(
+        0,
+        True,
+        None,
+        None,
+        {"episode_s": 1.0},
+        target_part=gt.parts[-1].name,
+        ground_truth=gt,
+        estimate=est,
+        errors=articulation_errors(est, gt),
+    )
+    d = json.loads(json.dumps(new.to_dict()))
+    for part in d["errors"]["parts"].values():
+        assert part.pop("front_error_m") == pytest.approx(0.03)  # what an older apeloop wrote: no front
+    back = EpisodeRecord.from_dict(d)
+    assert back.errors is not None and new.errors is not None
+    assert all(e.front_error_m == pytest.approx(0.03) for e in back.errors.parts.values())
+    assert back.errors.parts == new.errors.parts  # the other errors are the file's own
+    assert back.target_error("front_error_m") == pytest.approx(0.03)

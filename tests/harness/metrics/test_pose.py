@@ -243,6 +243,29 @@ def test_articulation_errors_per_part_and_joint() -> None:
     assert articulation_errors(gt, est).joints["lid"].state_error == pytest.approx(0.3)
 
 
+def test_the_front_error_is_the_distance_of_the_front_faces_centres() -> None:
+    """A drawer 0.4 deep (half 0.2) whose estimate is turned 90 degrees about its centre: the
+    box centres agree, the fronts lie 0.2 sqrt 2 apart; a box estimated 5 cm too deep at the
+    same front has a 5 cm centre error and no front error."""
+    from harness.metrics.pose import front_centre
+
+    ext = np.array([0.2, 0.3, 0.1])
+    gt_pose = make_pose(Rotation.from_euler("z", 30, degrees=True).as_matrix(), [0.5, -0.1, 0.4])
+    np.testing.assert_allclose(front_centre(gt_pose, ext), gt_pose[:3, 3] + 0.2 * gt_pose[:3, 0])
+    turned = gt_pose @ make_pose(Rotation.from_euler("z", 90, degrees=True).as_matrix(), [0.0, 0.0, 0.0])
+    deeper = gt_pose @ make_pose(None, [-0.05, 0.0, 0.0])
+
+    def errors(pose: np.ndarray, extents: np.ndarray) -> PartErrors:
+        est = ArticulationEstimate("drawer", (Part("body", pose, extents),), ())
+        return articulation_errors(est, ArticulationEstimate("drawer", (Part("body", gt_pose, ext),), ())).parts["body"]
+
+    e = errors(turned, ext)
+    assert e.translation_error_m == pytest.approx(0.0, abs=1e-12)
+    assert e.front_error_m == pytest.approx(0.2 * math.sqrt(2))
+    e = errors(deeper, ext + np.array([0.05, 0.0, 0.0]))
+    assert e.translation_error_m == pytest.approx(0.05) and e.front_error_m == pytest.approx(0.0, abs=1e-12)
+
+
 def test_prismatic_joints_have_no_axis_distance_and_missing_parts_are_absent() -> None:
     gt = ArticulationEstimate(
         "drawer",
@@ -304,7 +327,12 @@ def test_articulation_errors_round_trip_through_json() -> None:
         {"lid": JointErrors(2.0, 0.015, 0.3), "drawer_0": JointErrors(1.0, None, 0.02)},
     )
     d = json.loads(json.dumps(e.to_dict()))
-    assert d["parts"]["body"] == {"rotation_error_deg": 1.5, "translation_error_m": 0.01, "within_5deg_5cm": True}
+    assert d["parts"]["body"] == {
+        "rotation_error_deg": 1.5,
+        "translation_error_m": 0.01,
+        "front_error_m": None,
+        "within_5deg_5cm": True,
+    }
     assert d["parts"]["lid"]["within_5deg_5cm"] is False
     assert d["joints"]["drawer_0"] == {"axis_angle_error_deg": 1.0, "axis_distance_error_m": None, "state_error": 0.02}
     assert ArticulationErrors.from_dict(d) == e

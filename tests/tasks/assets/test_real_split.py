@@ -79,4 +79,7 @@ def test_the_command_prints_each_half(tmp_path: Path, capsys: pytest.CaptureFixt
         write_laptop(src / f"lap{i}")
     assert main(["asset", "split", str(src), "--out", str(tmp_path / "s"), "--val-share", "0.34"]) == 0
     out = capsys.readouterr().out
-    assert f"{tmp_path / 's'}/real-val/laptop: 1 objects" in out and f"{tmp_path / 's'}/real-train/laptop: 2 objects" in out
+    assert (
+        f"{tmp_path / 's'}/real-val/laptop: 1 objects" in out
+        and f"{tmp_path / 's'}/real-train/laptop: 2 objects" in out
+    )
