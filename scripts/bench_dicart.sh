@@ -6,7 +6,8 @@
 #     reverse=vanilla (D3PM) and coupling=off;
 #   - pose accuracy beside the paper's ArtImage numbers (apeloop accuracy);
 #   - paired comparisons per task and the report;
-#   - estimate latency at 100 reverse steps, one hypothesis, and its share of an episode.
+#   - estimate latency at the default reverse steps (5) and at 100, one hypothesis, and its share of an
+#     episode (scripts/bench_dicart_curve.sh draws the whole curve).
 # Resumable like every apeloop eval. Environment: EPISODES (100), CATEGORIES (drawer laptop),
 # WORKERS (2), OUT (runs/bench-dicart).
 set -euo pipefail
@@ -28,8 +29,10 @@ for category in $CATEGORIES; do
     dirs+=("$OUT/$name")
   done
   .venv/bin/apeloop compare "${dirs[@]}" --json "$OUT/compare-$task.json" | tee "$OUT/compare-$task.md"
-  .venv/bin/apeloop bench-dicart --category "$category" --steps 100 --hypotheses 1 --repeats 20 --episodes 10 \
-    --threads "$WORKERS" --json "$OUT/latency-$category.json"
+  for steps in 5 100; do
+    .venv/bin/apeloop bench-dicart --category "$category" --steps "$steps" --hypotheses 1 --repeats 20 --episodes 20 \
+      --threads "$WORKERS" --json "$OUT/latency-$category-$steps.json"
+  done
 done
 .venv/bin/apeloop accuracy "$OUT"/*-dicart* "$OUT"/*-mean-pose --json "$OUT/accuracy.json" | tee "$OUT/accuracy.md"
 .venv/bin/apeloop report "$OUT"/*-v2-* --out "$OUT/report"

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Set up (idempotent), then apeloop's main job with the shipped defaults: a closed-loop
-# evaluation of DICArt (the shipped checkpoints, 100 reverse steps) beside the oracle (the ceiling),
+# evaluation of DICArt (the shipped checkpoints, 5 reverse steps) beside the oracle (the ceiling),
 # mean-pose (the floor: the category's mean pose at the observed centroid), the A-NCSH baseline
 # (baselines/ancsh) and DICArt's continuous-diffusion twin (baselines/genpose), each with its shipped
 # checkpoints, on both tasks (held-out test instances, the same seeds), then the report with the
