@@ -29,7 +29,9 @@ def _cmd_gen_data(args: argparse.Namespace) -> int:
 
     from dicart.data import GenConfig, generate
 
-    config = GenConfig(args.category, args.split, args.samples, args.shard_size, noise_fraction=args.noise_fraction)
+    config = GenConfig(
+        args.category, args.split, args.samples, args.shard_size, noise_fraction=args.noise_fraction, asset=args.asset
+    )
     bar = tqdm(total=config.n_shards, desc=f"gen-data {args.category}/{args.split}", unit="shard")
 
     def on_shard(done: int, total: int) -> None:
@@ -157,6 +159,12 @@ def register(subparsers: Any) -> None:
     p.add_argument("--samples", type=int, required=True)
     p.add_argument("--shard-size", type=int, default=500)
     p.add_argument("--noise-fraction", type=float, default=0.5, help="share of samples with realistic depth noise")
+    p.add_argument(
+        "--asset",
+        default=None,
+        help="render these imported objects (one, or a collection such as a real-train half of apeloop asset split) "
+        "instead of the split's procedural instances; --split then names only the seeds",
+    )
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--out", required=True)
     p.set_defaults(func=_cmd_gen_data)

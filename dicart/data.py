@@ -61,6 +61,10 @@ class GenConfig:
         shard_size: Samples per shard file.
         n_points: Points per cloud.
         noise_fraction: Fraction of samples rendered with the ``realistic`` depth noise.
+        asset: A user object or collection (imported, ``apeloop.json``) to render instead of the
+            split's procedural instances: each sample draws its object and scale from its seed as
+            an episode does, through the same observation path; ``split`` then only names the
+            seeds (``train`` for a real-train half, ``val`` for a real-val one).
     """
 
     category: str
@@ -69,6 +73,7 @@ class GenConfig:
     shard_size: int = 500
     n_points: int = 1024
     noise_fraction: float = 0.5
+    asset: str | None = None
 
     def __post_init__(self) -> None:
         if self.category not in CATEGORIES:
@@ -81,6 +86,10 @@ class GenConfig:
             raise DataError("samples, shard_size and n_points must be >= 1")
         if not 0.0 <= self.noise_fraction <= 1.0:
             raise DataError(f"noise_fraction must lie in [0, 1], got {self.noise_fraction}")
+        if self.asset is not None:
+            if family:
+                raise DataError(f"--asset renders the objects given; a family split ({self.split!r}) names none")
+            object.__setattr__(self, "asset", str(Path(self.asset).resolve()))
 
     def sample_seed(self, k: int) -> int:
         """The task seed of sample ``k``."""
@@ -106,12 +115,14 @@ def _render_shard(config: GenConfig, shard: int) -> dict[str, np.ndarray]:
         k: []
         for k in ("points", "labels", "poses", "extents", "axes", "pivots", "states", "extrinsics", "seeds", "noisy")
     }
+    instances: list[str] = []
     for k in range(lo, hi):
         seed = config.sample_seed(k)
         noisy = bool(np.random.default_rng([seed, NOISE_STREAM]).random() < config.noise_fraction)
         preset = "realistic" if noisy else "none"
         if preset not in envs:
-            envs[preset] = gym.make(task_id, obs_mode="none", split=config.split, depth_noise=preset)
+            where: dict[str, Any] = {"split": config.split} if config.asset is None else {"asset": config.asset}
+            envs[preset] = gym.make(task_id, obs_mode="none", depth_noise=preset, **where)
         env = envs[preset]
         env.reset(seed=seed)
         base = env.unwrapped
@@ -129,11 +140,13 @@ def _render_shard(config: GenConfig, shard: int) -> dict[str, np.ndarray]:
         out["extrinsics"].append(np.asarray(obs.extrinsics, dtype=np.float64))
         out["seeds"].append(seed)
         out["noisy"].append(noisy)
+        instances.append(base.instance_id)
     for env in envs.values():
         env.close()
     # objects of one split may differ in their part counts: each sample is padded on its own
     padded = [pad_parts({k: out[k][i][None] for k in PART_KEYS}, n_parts) for i in range(len(out["seeds"]))]
     arrays = {k: np.asarray(v) for k, v in out.items() if k not in PART_KEYS}
+    arrays["instances"] = np.asarray(instances, dtype=str)
     return arrays | {k: np.concatenate([d[k] for d in padded]) for k in (*PART_KEYS, "present")}
 
 
@@ -196,7 +209,7 @@ def generate(
     out.mkdir(parents=True, exist_ok=True)
     meta = out / "dataset.json"
     cfg = dataclasses.asdict(config)
-    if meta.exists() and json.loads(meta.read_text()) != cfg:
+    if meta.exists() and {"asset": None, **json.loads(meta.read_text())} != cfg:  # older files: no asset
         raise DataError(f"{out} holds another dataset ({meta.read_text().strip()}); use a new --out")
     meta.write_text(json.dumps(cfg, indent=2))
     todo = [s for s in range(config.n_shards) if not (out / f"shard_{s:05d}.npz").exists()]
@@ -222,7 +235,9 @@ def load_dataset(*directories: Path) -> dict[str, np.ndarray]:
     part index, ``poses`` (N, P, 4, 4), ``extents`` (N, P, 3), ``axes`` and ``pivots`` (N, J, 3),
     ``states`` (N, J) (float32), ``present`` (N, P) bool (the root always; see :func:`pad_parts`),
     ``extrinsics`` (N, 4, 4) float64 world-to-camera (OpenCV), ``seeds`` (N,) int, ``noisy`` (N,)
-    bool. Shards of different part counts are padded to the largest.
+    bool, ``instances`` (N,) str, the object each sample shows (``laptop/train/17``, ``urdf/10040``;
+    left out when a shard from before it lacks it). Shards of different part counts are padded to
+    the largest.
 
     Raises:
         DataError: a directory holds no finished shard.
@@ -238,7 +253,8 @@ def load_dataset(*directories: Path) -> dict[str, np.ndarray]:
                 loaded.append({k: z[k] for k in z.files})
     n_parts = max(d["poses"].shape[1] for d in loaded)
     loaded = [pad_parts(d, n_parts) for d in loaded]
-    return {k: np.concatenate([d[k] for d in loaded]) for k in loaded[0]}
+    common = [k for k in loaded[0] if all(k in d for d in loaded)]  # shards from before ``instances`` lack it
+    return {k: np.concatenate([d[k] for d in loaded]) for k in common}
 
 
 def uniform_layout(data: dict[str, np.ndarray], where: str) -> dict[str, np.ndarray]:

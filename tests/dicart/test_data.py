@@ -54,7 +54,8 @@ def test_generation_writes_the_reference_samples(category: str, tmp_path: Path) 
         want = {k.split("/")[1]: ref[k] for k in ref.files if k.startswith(f"{category}/")}
     want = pad_parts(want, len(CATEGORIES.get(category).parts))
     assert want["present"].sum(axis=1).tolist() == ([2, 2] if category == "laptop" else [4, 4])
-    assert set(got) == set(want)
+    assert set(got) == set(want) | {"instances"}  # the reference predates the instances
+    assert all(i.startswith(f"{category}/val/") for i in got.pop("instances"))
     assert want["noisy"].tolist() == [True, False]
     for key, value in want.items():
         assert got[key].dtype == value.dtype and np.array_equal(got[key], value), key
@@ -72,3 +73,33 @@ def test_bad_arguments_and_empty_datasets_are_clear_errors(tmp_path: Path) -> No
     assert GenConfig("drawer", "val", 1001, shard_size=500).n_shards == 3
     with pytest.raises(DataError, match="no shards; run apeloop gen-data first"):
         load_dataset(tmp_path)
+
+
+@pytest.mark.sim
+def test_imported_objects_render_through_the_observation_path(tmp_path: Path) -> None:
+    """gen-data --asset: each sample draws one of the collection's objects from its seed, as an
+    episode does, with the same labels and ground truth as the procedural samples; an old
+    dataset.json without the field still resumes."""
+    import json
+
+    from tasks.assets.partnet import import_asset
+    from tests.tasks.assets.partnet_fixture import write_laptop
+
+    collection = tmp_path / "objects"
+    for name in ("a", "b"):
+        import_asset(write_laptop(collection / name))
+    out = tmp_path / "real"
+    config = GenConfig("laptop", "train", samples=6, shard_size=3, n_points=128, asset=str(collection))
+    generate(config, out, workers=1)
+    got = load_dataset(out)
+    assert got["points"].shape == (6, 128, 3) and set(np.unique(got["labels"])) <= {0, 1}
+    assert set(got["instances"]) <= {"urdf/a", "urdf/b"} and len(set(got["instances"])) == 2
+    assert got["seeds"].tolist() == [config.sample_seed(k) for k in range(6)]
+    assert got["present"].all() and np.isfinite(got["poses"]).all()
+    # the points lie on the object: within its ground-truth boxes' reach
+    centres = got["poses"][:, :, :3, 3]
+    assert np.linalg.norm(got["points"].mean(axis=1) - centres.mean(axis=1), axis=1).max() < 0.3
+    meta = json.loads((out / "dataset.json").read_text())
+    assert meta["asset"] == str(collection.resolve())
+    with pytest.raises(DataError, match="family split"):
+        GenConfig("laptop", "varied/train", samples=1, asset=str(collection))
