@@ -80,7 +80,11 @@ def _expected(raw: Mapping[str, Any], key: str) -> Any:
         name, errors, target = key.removeprefix("target/"), raw.get("errors"), raw["target_part"]
         if errors is None:
             return None
-        section = errors["parts"] if name in ("rotation_error_deg", "translation_error_m", "front_error_m") else errors["joints"]
+        section = (
+            errors["parts"]
+            if name in ("rotation_error_deg", "translation_error_m", "front_error_m")
+            else errors["joints"]
+        )
         return section.get(target, {}).get(name)
     value: Any = raw
     for part in key.split("/"):
