@@ -10,44 +10,21 @@ from typing import Any
 import numpy as np
 import pytest
 
-from harness.contract import ESTIMATORS, ArticulationEstimate, Goal, Observation, Outcome, Policy, PolicyError
-from harness.estimators.dummy import DummyEstimator
+from harness.contract import ESTIMATORS, ArticulationEstimate, Goal, Outcome, Policy, PolicyError
 from harness.estimators.oracle import OracleEstimator
 from harness.eval.config import EvalConfig
 from harness.eval.episode import run_episode
 from harness.eval.factory import is_privileged, open_estimator
 from harness.eval.isolation import IsolatedEstimator
 from harness.eval.summary import summarize_run
-from tests.harness.eval.test_isolation import _obs
+from tests.harness.eval.test_isolation import _FakeTask
 
 pytestmark = pytest.mark.unit
 CONFIG = EvalConfig("OpenDrawer-v2", "oracle")
 
 
-class _Task:
+class _Task(_FakeTask):
     """A drawer task whose ``info`` always says success (the policy's classification decides)."""
-
-    instance_id, target_part = "drawer/fake/0", "drawer_0"
-
-    def __init__(self) -> None:
-        self.unwrapped = self
-        self.goal = Goal(self.target_part, 0.15)
-        self.steps = 0
-
-    def reset(self, seed: int) -> None:
-        self.obs = _obs(self.target_part)
-
-    def capture(self) -> Any:
-        return self.obs
-
-    def ground_truth(self) -> ArticulationEstimate:
-        return DummyEstimator().estimate(self.obs).transformed(self.obs.camera_to_world)
-
-    def visible_ratio(self, cap: Any) -> dict[str, float]:
-        return {"drawer_0": 1.0}
-
-    def observe(self, cap: Any, n_points: int) -> Observation:
-        return self.obs
 
     def robot_state(self) -> Any:
         from harness.contract import RobotState
@@ -55,7 +32,6 @@ class _Task:
         return RobotState(np.zeros(9), np.zeros(3), np.eye(4))
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        self.steps += 1
         return None, 0.0, False, False, self.evaluate()
 
     def evaluate(self) -> dict[str, Any]:
