@@ -35,14 +35,14 @@ CASES = [
     (
         "progress from zero",
         "tasks/success.py",
-        "np.asarray(states, dtype=np.float64)[index] - np.asarray(initial, dtype=np.float64)[index]",
+        "np.subtract(states, initial, dtype=np.float64)[index]",
         "np.asarray(states, dtype=np.float64)[index]",
         "tests/tasks/test_success.py tests/tasks/test_success_sim.py",
     ),
     (
         "drawer success from zero",
         "tasks/success.py",
-        "delta = np.asarray(states, dtype=np.float64) - np.asarray(initial, dtype=np.float64)",
+        "delta = np.subtract(states, initial, dtype=np.float64)",
         "delta = np.asarray(states, dtype=np.float64)",
         "tests/tasks/test_success.py tests/tasks/test_success_sim.py",
     ),

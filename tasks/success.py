@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike
 
 def progress(states: ArrayLike, initial: ArrayLike, index: int) -> float:
     """How far joint ``index`` has moved from the episode's initial state (m or rad)."""
-    return float(np.asarray(states, dtype=np.float64)[index] - np.asarray(initial, dtype=np.float64)[index])
+    return float(np.subtract(states, initial, dtype=np.float64)[index])
 
 
 def slide_success(
@@ -21,7 +21,7 @@ def slide_success(
     """(success, the largest motion of any other joint): joint ``index`` opened by at least
     ``amount`` from its initial state, no other joint moved by more than ``other_tolerance``, and
     the simulation did not blow up."""
-    delta = np.asarray(states, dtype=np.float64) - np.asarray(initial, dtype=np.float64)
+    delta = np.subtract(states, initial, dtype=np.float64)
     others = np.delete(np.abs(delta), index)
     other_motion = float(others.max()) if others.size else 0.0
     return bool(delta[index] >= amount and other_motion <= other_tolerance and not unstable), other_motion

@@ -39,3 +39,14 @@ def test_a_drawer_opens_by_its_amount_from_its_start_with_the_others_still() -> 
     assert slide_success([0.18, 0.02, 0.01], initial, 0, 0.15, 0.02, False)[0]  # at the tolerance exactly
     assert not slide_success([0.18, 0.0, 0.01], initial, 0, 0.15, 0.02, True)[0]  # a blow-up
     assert slide_success([0.2], [0.05], 0, 0.15, 0.02, False) == (True, 0.0)  # a single drawer: no others
+
+
+def test_the_rules_compute_in_double_precision_whatever_the_states_dtype() -> None:
+    """The simulator's joint states may come as float32: the motion is their float64 difference,
+    never a float32 one rounded again."""
+    states, initial = np.array([0.1, 0.7], np.float32), np.array([0.3, 0.2], np.float32)
+    exact = np.float64(states[0]) - np.float64(initial[0])
+    assert np.float32(states[0] - initial[0]) != exact  # a float32 subtraction rounds
+    assert progress(states, initial, 0) == exact
+    _, other = slide_success(states, initial, 0, 0.15, 1.0, False)
+    assert other == np.float64(states[1]) - np.float64(initial[1])
