@@ -7,12 +7,15 @@
 #
 # What is mutated and which tests run is configured in [tool.mutmut] of pyproject.toml: the pose
 # errors and statistics (harness/metrics/), the gate and the paired comparison, spec parsing and the
-# registry, the run summary and the episode records, depth-to-points (tasks/points.py) and DICArt's
-# tokenizer, diffusion and kinematics (dicart/model/). Only the fast tier runs (pytest -m unit).
+# registry, the run summary and the episode records, the episode loop and the factory, depth-to-points,
+# the success rules, placement, noise, sizing and splits (tasks/), the handle finder and the failure
+# classification (policies/), and DICArt's tokenizer, diffusion and kinematics (dicart/model/). Only
+# the fast tier runs (pytest -m unit), each mutant against the tests that called its function; the
+# whole scope takes about an hour on 2 cores (docs/mutation.md).
 #
 # Environment:
 #   MUTATION_JOBS     parallel mutant workers (default 2)
-#   MUTATION_TIMEOUT  wall-clock limit of the mutmut run in seconds (default 1800); an interrupted run
+#   MUTATION_TIMEOUT  wall-clock limit of the mutmut run in seconds (default 3600); an interrupted run
 #                     still reports, its unchecked mutants listed as "not checked"
 #   MUTATION_DIFFS    print the diff of each survivor (default 1; 0: names only)
 #
@@ -24,7 +27,7 @@ cd "$(dirname "$0")/.."
 PY=.venv/bin/python
 MUTMUT=.venv/bin/mutmut
 JOBS=${MUTATION_JOBS:-2}
-LIMIT=${MUTATION_TIMEOUT:-1800}
+LIMIT=${MUTATION_TIMEOUT:-3600}
 
 bash scripts/setup.sh  # mutmut is a locked package of requirements.lock, like the test tools
 
