@@ -257,7 +257,7 @@ def register(subparsers: Any) -> None:
         action="store_true",
         help="instead: per reverse step, the tokens changed and the anytime estimate's errors (dicart/trace.py)",
     )
-    p.add_argument("--trace-steps", type=int, nargs="+", default=[10, 100], help="--trace: step counts")
+    p.add_argument("--trace-steps", type=int, nargs="+", default=[DEFAULT_STEPS, 100], help="--trace: step counts")
     p.add_argument(
         "--trace-variants",
         nargs="+",

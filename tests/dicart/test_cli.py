@@ -27,7 +27,8 @@ BEFORE: dict[str, tuple[list[str], dict[str, Any]]] = {
     "gen-data": (
         ["--category", "drawer", "--samples", "10", "--out", "D"],
         {"category": "drawer", "split": "train", "samples": 10, "shard_size": 500, "noise_fraction": 0.5}
-        | {"workers": 2, "out": "D"},
+        | {"workers": 2, "out": "D"}
+        | {"asset": None},  # added since: imported objects instead of the split's instances
     ),
     "train": (
         ["--category", "laptop", "--data", "T", "--val", "V", "--out", "O"],
@@ -49,8 +50,12 @@ BEFORE: dict[str, tuple[list[str], dict[str, Any]]] = {
     "fit-mean-pose": (["--category", "drawer", "--data", "D"], {"category": "drawer", "data": "D", "out": None}),
     "bench-dicart": (
         [],
-        {"category": "drawer", "steps": 100, "hypotheses": 1, "repeats": 20, "threads": 2, "checkpoint": None}
-        | {"episodes": 10, "json": None},
+        # steps: the estimator's default, 100 until it became 5 (chosen on validation data)
+        {"category": "drawer", "steps": 5, "hypotheses": 1, "repeats": 20, "threads": 2, "checkpoint": None}
+        | {"episodes": 10, "json": None}
+        # added since: the trace of the reverse process
+        | {"trace": False, "trace_steps": [5, 100], "trace_variants": ["flow", "flow-tau0", "commit", "vanilla"]}
+        | {"observations": 20, "split": "val", "plot": None},
     ),
     "accuracy": (["R1", "R2"], {"runs": ["R1", "R2"], "json": None}),
 }
