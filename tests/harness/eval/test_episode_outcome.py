@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from harness.contract import ESTIMATORS, ArticulationEstimate, Goal, Outcome, Policy, PolicyError
+from harness.contract import ESTIMATORS, ArticulationEstimate, Goal, Observation, Outcome, Policy, PolicyError
 from harness.estimators.oracle import OracleEstimator
 from harness.eval.config import EvalConfig
 from harness.eval.episode import run_episode
@@ -96,3 +96,163 @@ def test_a_subclass_of_the_oracle_runs_isolated_and_never_sees_ground_truth() ->
             est.close()
     assert record.failure == "estimator_failure" and record.success is False
     assert "no ground truth" in (record.error or "")
+
+
+class _ScriptedTask(_Task):
+    """A task that records what the episode loop hands it and reports a scripted progress per
+    step; ``unstable_at`` / ``truncate_at``: the step (1-based) that blows up or runs out."""
+
+    def __init__(self, unstable_at: int = 0, truncate_at: int = 0, success_at: int = 0) -> None:
+        super().__init__()
+        self.unstable_at, self.truncate_at, self.success_at = unstable_at, truncate_at, success_at
+        self.calls: list[tuple[str, Any]] = []
+        self.n = 0
+
+    def reset(self, seed: int) -> None:
+        self.calls.append(("reset", seed))
+        self.n = 0
+        super().reset(seed)
+
+    def capture(self) -> Any:
+        self.cap = super().capture()
+        return self.cap
+
+    def visible_ratio(self, cap: Any) -> dict[str, float]:
+        self.calls.append(("visible_ratio", cap is self.cap))
+        return {"drawer_0": 0.75}
+
+    def observe(self, cap: Any, n_points: int) -> Observation:
+        self.calls.append(("observe", (cap is self.cap, n_points)))
+        return super().observe(cap, n_points)
+
+    def robot_state(self) -> Any:
+        from harness.contract import RobotState
+
+        return RobotState(np.zeros(9), np.array([0.1 * self.n, 0.0, 0.5]), np.eye(4))
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        self.n += 1
+        self.calls.append(("step", np.asarray(action).tolist()))
+        return None, 0.0, False, self.n == self.truncate_at, self.evaluate()
+
+    def evaluate(self) -> dict[str, Any]:
+        return {
+            "success": np.array([bool(self.success_at) and self.n >= self.success_at]),
+            "progress": np.array([0.01 * self.n]),
+            "unstable": np.array([self.n == self.unstable_at]),
+        }
+
+
+class _Recorder(Policy):
+    """Acts ``steps`` times with action [k, ...], records what it is given."""
+
+    failure_classes = ("timeout",)
+
+    def __init__(self, steps: int = 4) -> None:
+        self.steps, self.k, self.stops = steps, 0, 0
+        self.seen: dict[str, Any] = {}
+
+    def observe(self, observation: Observation) -> None:
+        self.seen["observation"] = observation
+
+    def start(self, estimate: ArticulationEstimate, goal: Goal, robot: Any) -> dict[str, Any]:
+        self.seen.update(estimate=estimate, goal=goal, robot=robot)
+        return {"strategy": "test", "waypoints": [[1.0, 2.0]]}
+
+    def act(self, robot: Any) -> Any:
+        self.k += 1
+        return None if self.k > self.steps else np.full(8, float(self.k), dtype=np.float32)
+
+    def stop(self, robot: Any) -> None:
+        self.stops += 1
+
+    def outcome(self, success: bool, progress: Sequence[float]) -> Outcome:
+        return Outcome(None if success else "timeout", {"seen_progress": list(progress)})
+
+
+def test_the_record_holds_what_the_loop_handed_and_measured() -> None:
+    task, policy = _ScriptedTask(), _Recorder(steps=4)
+    config = EvalConfig("OpenDrawer-v2", "oracle", n_points=512)
+    record = run_episode(task, OracleEstimator(), policy, 7, config)  # type: ignore[arg-type]
+    gt = task.ground_truth()
+    # what the task was asked: the seed, the capture it gave for the points and visibility
+    assert task.calls[0] == ("reset", 7)
+    assert ("visible_ratio", True) in task.calls and ("observe", (True, 512)) in task.calls
+    # what the policy was given: the observation, the estimate in the world frame (the oracle's:
+    # the ground truth), the task's goal and the robot
+    assert policy.seen["observation"] is task.obs and policy.seen["goal"] is task.goal
+    np.testing.assert_allclose(policy.seen["estimate"].part("drawer_0").pose, gt.part("drawer_0").pose, atol=1e-9)
+    assert policy.seen["robot"] is not None
+    # every action went to the simulator in order, and the loop stopped when the policy did
+    assert [c[1][0] for c in task.calls if c[0] == "step"] == [1.0, 2.0, 3.0, 4.0]
+    assert record.steps == 4 and policy.stops == 0
+    assert record.trace == {
+        "tcp": [[0.1 * k, 0.0, 0.5] for k in range(1, 5)],
+        "progress": [0.01 * k for k in range(1, 5)],
+    }
+    assert record.diagnostics["seen_progress"] == [0.01 * k for k in range(1, 5)]
+    assert record.failure == "timeout" and record.error is None and record.success is False
+    assert record.plan == {"strategy": "test", "waypoints": [[1.0, 2.0]]}
+    assert record.visible_ratio == {"drawer_0": 0.75} and record.instance == task.instance_id
+    assert record.target_part == "drawer_0" and record.success_amount == pytest.approx(0.15)
+    assert record.progress == pytest.approx(0.04) and record.seed == 7
+    np.testing.assert_array_equal(record.camera_extrinsics, task.obs.extrinsics)
+    assert record.camera_extrinsics is not None and record.camera_extrinsics.dtype == np.float64
+    assert record.estimate is not None and record.errors is not None and record.ground_truth is not None
+    assert record.errors.parts["drawer_0"].rotation_error_deg == pytest.approx(0.0, abs=1e-6)
+    assert record.errors.parts["drawer_0"].front_error_m == pytest.approx(0.0, abs=1e-9)
+    # the timings: each phase its own, none negative, the episode at least their sum
+    t = record.timing
+    assert set(t) == {"estimate_s", "policy_s", "sim_s", "episode_s"}
+    assert all(0.0 <= v < 5.0 for v in t.values())
+    assert t["episode_s"] >= t["estimate_s"] + t["policy_s"] + t["sim_s"] - 1e-9
+
+
+def test_the_loop_ends_at_success_a_blow_up_or_the_time_limit_and_stops_the_policy() -> None:
+    for task, failure, steps in (
+        (_ScriptedTask(success_at=2), None, 2),
+        (_ScriptedTask(unstable_at=3, success_at=3), "sim_unstable", 3),  # a blow-up is never a success
+        (_ScriptedTask(truncate_at=2), "timeout", 2),
+    ):
+        policy = _Recorder(steps=10)
+        record = run_episode(task, OracleEstimator(), policy, 1, CONFIG)  # type: ignore[arg-type]
+        assert (record.failure, record.steps, policy.stops) == (failure, steps, 1)
+        assert record.success is (failure is None)
+
+
+class _Saying(Policy):
+    failure_classes = ("no_ik_solution",)
+
+    def start(self, estimate: ArticulationEstimate, goal: Goal, robot: Any) -> dict[str, Any]:
+        raise PolicyError("no approach solves: tried 4 tilts", failure="no_ik_solution")
+
+    def act(self, robot: Any) -> Any:
+        return None
+
+    def outcome(self, success: bool, progress: Sequence[float]) -> Outcome:
+        return Outcome(None)
+
+
+def test_each_early_end_is_recorded_with_its_class_and_message() -> None:
+    from harness.contract import ContractError
+
+    record = run_episode(_ScriptedTask(), OracleEstimator(), _Saying(), 1, CONFIG)  # type: ignore[arg-type]
+    assert (record.failure, record.error) == ("no_ik_solution", "no approach solves: tried 4 tilts")
+    assert record.estimate is not None and record.steps is None and record.timing["policy_s"] >= 0
+
+    class Blind(_ScriptedTask):
+        def observe(self, cap: Any, n_points: int) -> Observation:
+            raise ContractError("depth image is empty")
+
+    record = run_episode(Blind(), OracleEstimator(), _Saying(), 1, CONFIG)  # type: ignore[arg-type]
+    assert (record.failure, record.error, record.success) == ("bad_observation", "depth image is empty", False)
+    assert record.estimate is None and record.timing["estimate_s"] == 0.0
+
+    class Garbage(OracleEstimator):
+        def estimate(self, obs: Observation) -> Any:
+            return 42
+
+    record = run_episode(_ScriptedTask(), Garbage(), _Saying(), 1, CONFIG)  # type: ignore[arg-type]
+    assert record.failure == "estimator_failure"
+    assert record.error == "ContractError: estimate() returned int, not ArticulationEstimate"
+    assert 0.0 <= record.timing["estimate_s"] < 5.0
