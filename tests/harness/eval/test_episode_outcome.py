@@ -102,9 +102,10 @@ class _ScriptedTask(_Task):
     """A task that records what the episode loop hands it and reports a scripted progress per
     step; ``unstable_at`` / ``truncate_at``: the step (1-based) that blows up or runs out."""
 
-    def __init__(self, unstable_at: int = 0, truncate_at: int = 0, success_at: int = 0) -> None:
+    def __init__(self, unstable_at: int = 0, truncate_at: int = 0, success_at: int = 0, terminate_at: int = 0) -> None:
         super().__init__()
         self.unstable_at, self.truncate_at, self.success_at = unstable_at, truncate_at, success_at
+        self.terminate_at = terminate_at
         self.calls: list[tuple[str, Any]] = []
         self.n = 0
 
@@ -133,7 +134,7 @@ class _ScriptedTask(_Task):
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         self.n += 1
         self.calls.append(("step", np.asarray(action).tolist()))
-        return None, 0.0, False, self.n == self.truncate_at, self.evaluate()
+        return None, 0.0, self.n == self.terminate_at, self.n == self.truncate_at, self.evaluate()
 
     def evaluate(self) -> dict[str, Any]:
         return {
@@ -160,10 +161,12 @@ class _Recorder(Policy):
         return {"strategy": "test", "waypoints": [[1.0, 2.0]]}
 
     def act(self, robot: Any) -> Any:
+        self.seen.setdefault("act_robots", []).append(robot)
         self.k += 1
         return None if self.k > self.steps else np.full(8, float(self.k), dtype=np.float32)
 
     def stop(self, robot: Any) -> None:
+        self.seen["stop_robot"] = robot
         self.stops += 1
 
     def outcome(self, success: bool, progress: Sequence[float]) -> Outcome:
@@ -183,6 +186,8 @@ def test_the_record_holds_what_the_loop_handed_and_measured() -> None:
     assert policy.seen["observation"] is task.obs and policy.seen["goal"] is task.goal
     np.testing.assert_allclose(policy.seen["estimate"].part("drawer_0").pose, gt.part("drawer_0").pose, atol=1e-9)
     assert policy.seen["robot"] is not None
+    # the policy acts on the robot's state after each step (the first before any)
+    assert [r.tcp[0] for r in policy.seen["act_robots"]] == pytest.approx([0.0, 0.1, 0.2, 0.3, 0.4])
     # every action went to the simulator in order, and the loop stopped when the policy did
     assert [c[1][0] for c in task.calls if c[0] == "step"] == [1.0, 2.0, 3.0, 4.0]
     assert record.steps == 4 and policy.stops == 0
@@ -213,11 +218,17 @@ def test_the_loop_ends_at_success_a_blow_up_or_the_time_limit_and_stops_the_poli
         (_ScriptedTask(success_at=2), None, 2),
         (_ScriptedTask(unstable_at=3, success_at=3), "sim_unstable", 3),  # a blow-up is never a success
         (_ScriptedTask(truncate_at=2), "timeout", 2),
+        (_ScriptedTask(terminate_at=3), "timeout", 3),
     ):
         policy = _Recorder(steps=10)
         record = run_episode(task, OracleEstimator(), policy, 1, CONFIG)  # type: ignore[arg-type]
         assert (record.failure, record.steps, policy.stops) == (failure, steps, 1)
         assert record.success is (failure is None)
+        assert policy.seen["stop_robot"].tcp[0] == pytest.approx(0.1 * steps)  # stopped where it was
+    # a policy with nothing to do: the task neither succeeded nor blew up, and nothing was stepped
+    policy = _Recorder(steps=0)
+    record = run_episode(_ScriptedTask(), OracleEstimator(), policy, 1, CONFIG)  # type: ignore[arg-type]
+    assert (record.failure, record.steps, record.diagnostics["seen_progress"]) == ("timeout", 0, [])
 
 
 class _Saying(Policy):
@@ -238,7 +249,9 @@ def test_each_early_end_is_recorded_with_its_class_and_message() -> None:
 
     record = run_episode(_ScriptedTask(), OracleEstimator(), _Saying(), 1, CONFIG)  # type: ignore[arg-type]
     assert (record.failure, record.error) == ("no_ik_solution", "no approach solves: tried 4 tilts")
-    assert record.estimate is not None and record.steps is None and record.timing["policy_s"] >= 0
+    assert record.estimate is not None and record.steps is None
+    assert set(record.timing) == {"estimate_s", "policy_s", "sim_s", "episode_s"} and record.timing["sim_s"] == 0.0
+    assert 0.0 <= record.timing["policy_s"] < 1.0 and 0.0 <= record.timing["estimate_s"] < 1.0
 
     class Blind(_ScriptedTask):
         def observe(self, cap: Any, n_points: int) -> Observation:
@@ -247,6 +260,8 @@ def test_each_early_end_is_recorded_with_its_class_and_message() -> None:
     record = run_episode(Blind(), OracleEstimator(), _Saying(), 1, CONFIG)  # type: ignore[arg-type]
     assert (record.failure, record.error, record.success) == ("bad_observation", "depth image is empty", False)
     assert record.estimate is None and record.timing["estimate_s"] == 0.0
+    assert record.timing["policy_s"] == 0.0 and record.timing["sim_s"] == 0.0
+    assert set(record.timing) == {"estimate_s", "policy_s", "sim_s", "episode_s"}
 
     class Garbage(OracleEstimator):
         def estimate(self, obs: Observation) -> Any:
@@ -255,4 +270,5 @@ def test_each_early_end_is_recorded_with_its_class_and_message() -> None:
     record = run_episode(_ScriptedTask(), Garbage(), _Saying(), 1, CONFIG)  # type: ignore[arg-type]
     assert record.failure == "estimator_failure"
     assert record.error == "ContractError: estimate() returned int, not ArticulationEstimate"
-    assert 0.0 <= record.timing["estimate_s"] < 5.0
+    assert 0.0 <= record.timing["estimate_s"] < 1.0
+    assert set(record.timing) == {"estimate_s", "policy_s", "sim_s", "episode_s"}
