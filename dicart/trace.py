@@ -27,9 +27,10 @@ from typing import Any
 import numpy as np
 import torch
 
+from dicart.checkpoint import DEFAULT_STEPS
 from dicart.estimator import DICArtEstimator
 from harness.contract import CATEGORIES, ArticulationEstimate
-from harness.metrics.pose import rotation_error_deg, translation_error_m
+from harness.metrics.pose import articulation_errors
 
 VARIANTS: dict[str, dict[str, Any]] = {
     "flow": {"reverse": "flow"},
@@ -42,8 +43,8 @@ paper's equations as written (each token decided once: no routing), and D3PM's p
 
 
 def _part_errors(est: ArticulationEstimate, gt: ArticulationEstimate, name: str) -> tuple[float, float]:
-    a, b = est.part(name).pose, gt.part(name).pose
-    return rotation_error_deg(a[:3, :3], b[:3, :3]), translation_error_m(a[:3, 3], b[:3, 3])
+    e = articulation_errors(est, gt).parts[name]
+    return e.rotation_error_deg, e.translation_error_m
 
 
 def trace_observation(
@@ -88,7 +89,7 @@ def trace_observation(
 
 def run(
     category: str,
-    steps: Sequence[int] = (10, 100),
+    steps: Sequence[int] = (DEFAULT_STEPS, 100),
     variants: Sequence[str] = tuple(VARIANTS),
     observations: int = 20,
     split: str = "val",

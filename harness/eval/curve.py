@@ -91,19 +91,15 @@ def point_summary(run: Run) -> dict[str, Any]:
             "median": _stat(values, np.median),
             "failed": s.episodes - len(values),
         }
-    est = [r.timing["estimate_s"] for r in run.records if r.timing.get("estimate_s") is not None]
-    shares = [
-        r.timing["estimate_s"] / r.timing["episode_s"]
-        for r in run.records
-        if r.timing.get("estimate_s") is not None and r.timing.get("episode_s")
-    ]
+    est, shares = [], []
+    for r in run.records:
+        if r.timing.get("estimate_s") is not None:
+            est.append(r.timing["estimate_s"])
+            if r.timing.get("episode_s"):
+                shares.append(r.timing["estimate_s"] / r.timing["episode_s"])
     entry["estimate_s"] = float(np.median(est)) if est else math.nan
     entry["episode_share"] = float(np.median(shares)) if shares else math.nan
     return entry
-
-
-def _inside(x: float, ci: Sequence[float]) -> bool:
-    return bool(ci[0] <= x <= ci[1])
 
 
 def against(point: Mapping[str, Any], reference: Mapping[str, Any]) -> dict[str, bool]:

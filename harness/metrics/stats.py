@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -47,29 +48,23 @@ def percentile(values: ArrayLike, q: float) -> float:
     return a + (b - a) * t
 
 
+def bootstrap_ci(
+    values: ArrayLike, statistic: Callable[..., Any] = np.mean, rng_seed: int = 0, n_boot: int = 2000
+) -> tuple[float, float]:
+    """95 % percentile-bootstrap interval of ``statistic`` (the mean by default; any numpy
+    reduction that takes ``axis``) of ``values``; (nan, nan) when there are none."""
+    v = np.asarray(values, dtype=np.float64)
+    if len(v) == 0:
+        return (math.nan, math.nan)
+    rng = np.random.default_rng(rng_seed)
+    stats_ = statistic(v[rng.integers(0, len(v), size=(n_boot, len(v)))], axis=1)
+    return percentile(stats_, 2.5), percentile(stats_, 97.5)
+
+
 def bootstrap_median_ci(values: Sequence[float], rng_seed: int = 0, n_boot: int = 2000) -> tuple[float, float]:
     """95 % percentile-bootstrap interval of the median of ``values``; +inf (a failed estimate)
     is allowed and ranks above every finite value."""
-    v = np.asarray(values, dtype=np.float64)
-    if len(v) == 0:
-        return (math.nan, math.nan)
-    rng = np.random.default_rng(rng_seed)
-    meds = np.median(v[rng.integers(0, len(v), size=(n_boot, len(v)))], axis=1)
-    return percentile(meds, 2.5), percentile(meds, 97.5)
-
-
-def bootstrap_ci(
-    values: ArrayLike, statistic: Callable[[np.ndarray], float] = np.mean, rng_seed: int = 0, n_boot: int = 2000
-) -> tuple[float, float]:
-    """95 % percentile-bootstrap interval of ``statistic`` (the mean by default) of finite
-    ``values``; (nan, nan) when there are none."""
-    v = np.asarray(values, dtype=np.float64)
-    if len(v) == 0:
-        return (math.nan, math.nan)
-    rng = np.random.default_rng(rng_seed)
-    samples = v[rng.integers(0, len(v), size=(n_boot, len(v)))]
-    stats_ = np.array([statistic(row) for row in samples])
-    return percentile(stats_, 2.5), percentile(stats_, 97.5)
+    return bootstrap_ci(values, np.median, rng_seed, n_boot)
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:

@@ -39,7 +39,8 @@ def split_names(names: Iterable[str], val_share: float = VAL_SHARE) -> dict[str,
         raise TaskError(f"val_share must lie in (0, 1), got {val_share!r}")
     ranked = sorted(set(names), key=_rank)
     n_val = max(round(val_share * len(ranked)), 1) if len(ranked) >= 2 else 0
-    return {"real-train": sorted(ranked[n_val:]), "real-val": sorted(ranked[:n_val])}
+    train, val = HALVES
+    return {train: sorted(ranked[n_val:]), val: sorted(ranked[:n_val])}
 
 
 def _objects(src: Path) -> list[Path]:
