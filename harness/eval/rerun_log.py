@@ -10,6 +10,7 @@ the trajectory lives on the ``step`` timeline.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import rerun as rr
@@ -47,6 +48,15 @@ def _log_articulation(rec: rr.RecordingStream, root: str, art: ArticulationEstim
         )
 
 
+def _points3(value: Any) -> np.ndarray | None:
+    """``value`` as an (N, 3) array of finite points, or None if it is not one."""
+    try:
+        pts = np.asarray(value, dtype=np.float64).reshape(-1, 3) if value is not None else None
+    except (TypeError, ValueError):
+        return None
+    return pts if pts is not None and len(pts) and np.isfinite(pts).all() else None
+
+
 def write_episode(path: Path, record: EpisodeRecord, points_camera: np.ndarray) -> None:
     """Write ``path`` (.rrd) for one episode record and its observed cloud (camera frame)."""
     rec = rr.RecordingStream("apeloop", recording_id=f"episode-{record.seed}")
@@ -64,17 +74,12 @@ def write_episode(path: Path, record: EpisodeRecord, points_camera: np.ndarray) 
         _log_articulation(rec, "world/gt", record.ground_truth, GT_COLOR)
     if record.estimate is not None:
         _log_articulation(rec, "world/est", record.estimate, EST_COLOR)
-    if record.plan is not None:
-        rec.log(
-            "world/plan/waypoints",
-            rr.Points3D(record.plan["waypoints"], radii=0.004, colors=[(80, 120, 250, 255)]),
-            static=True,
-        )
-        rec.log(
-            "world/plan/grasp_point",
-            rr.Points3D([record.plan["grasp_point"]], radii=0.01, colors=[(250, 200, 0, 255)]),
-            static=True,
-        )
+    # a plan is the policy's own JSON (Policy.start): draw the points it names, if it names any
+    plan = record.plan or {}
+    for key, radius, color in (("waypoints", 0.004, (80, 120, 250, 255)), ("grasp_point", 0.01, (250, 200, 0, 255))):
+        pts = _points3(plan.get(key))
+        if pts is not None:
+            rec.log(f"world/plan/{key}", rr.Points3D(pts, radii=radius, colors=[color]), static=True)
     trace = record.trace or {}
     tcp = list(trace.get("tcp", []))
     for i, (p, prog) in enumerate(zip(tcp, trace.get("progress", []), strict=False)):

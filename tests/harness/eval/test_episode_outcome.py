@@ -16,6 +16,7 @@ from harness.eval.config import EvalConfig
 from harness.eval.episode import run_episode
 from harness.eval.factory import is_privileged, open_estimator
 from harness.eval.isolation import IsolatedEstimator
+from harness.eval.records import EpisodeRecord
 from harness.eval.summary import summarize_run
 from tests.harness.eval.test_isolation import _FakeTask
 
@@ -272,3 +273,46 @@ def test_each_early_end_is_recorded_with_its_class_and_message() -> None:
     assert record.error == "ContractError: estimate() returned int, not ArticulationEstimate"
     assert 0.0 <= record.timing["estimate_s"] < 1.0
     assert set(record.timing) == {"estimate_s", "policy_s", "sim_s", "episode_s"}
+
+
+@pytest.mark.parametrize("blind", [False, True])
+def test_a_rerun_directory_gets_one_recording_per_seed_with_the_observed_cloud(
+    tmp_path: Any, monkeypatch: pytest.MonkeyPatch, blind: bool
+) -> None:
+    """``run_episode(rerun_dir=...)`` creates the directory (nested too), writes
+    ``<seed>.rrd`` for the record it returns, with the cloud the estimator saw (camera frame), or
+    an empty (0, 3) cloud when there was no observation."""
+    from harness.contract import ContractError
+    from harness.eval import rerun_log
+
+    written: list[tuple[Any, EpisodeRecord, np.ndarray]] = []
+    monkeypatch.setattr(rerun_log, "write_episode", lambda path, rec, pts: written.append((path, rec, pts)))
+
+    class Blind(_ScriptedTask):
+        def observe(self, cap: Any, n_points: int) -> Observation:
+            raise ContractError("depth image is empty")
+
+    task = Blind() if blind else _ScriptedTask(success_at=1)
+    out = tmp_path / "runs" / "rerun"
+    record = run_episode(task, OracleEstimator(), _Recorder(), 13, CONFIG, rerun_dir=out)  # type: ignore[arg-type]
+    assert out.is_dir() and len(written) == 1
+    path, rec, points = written[0]
+    assert path == out / "13.rrd" and rec is record
+    if blind:
+        assert points.shape == (0, 3) and record.failure == "bad_observation"
+    else:
+        np.testing.assert_array_equal(points, task.obs.points)
+    # without a directory nothing is written
+    run_episode(_ScriptedTask(success_at=1), OracleEstimator(), _Recorder(), 14, CONFIG)  # type: ignore[arg-type]
+    assert len(written) == 1
+
+
+def test_the_rerun_recording_is_written_per_seed_for_a_plan_of_any_shape(tmp_path: Any) -> None:
+    """The real writer: an ``.rrd`` file (rerun's magic bytes) per seed, the second beside the
+    first; a plugin policy's plan without the built-in policy's keys is no error."""
+    pytest.importorskip("rerun")
+    for seed in (3, 4):
+        run_episode(_ScriptedTask(success_at=2), OracleEstimator(), _Recorder(), seed, CONFIG, rerun_dir=tmp_path)  # type: ignore[arg-type]
+    files = sorted(p.name for p in tmp_path.iterdir())
+    assert files == ["3.rrd", "4.rrd"]
+    assert all((tmp_path / f).read_bytes()[:4] == b"RRF2" for f in files)
