@@ -117,7 +117,7 @@ def _cmd_merge(args: argparse.Namespace) -> int:
 
 def _load_runs(command: str, dirs: list[str]) -> list[Any]:
     """Load results directories, telling on stderr what reading them dropped."""
-    from harness.eval.records import load_run
+    from harness.eval.rundir import load_run
 
     runs = [load_run(d) for d in dirs]
     for run in runs:
@@ -168,8 +168,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 def _cmd_check(args: argparse.Namespace) -> int:
     from harness.analysis.gate import Baseline, check, make_baseline
-    from harness.eval.records import read_json
-    from harness.eval.runner import write_json_atomic
+    from harness.eval.jsonfiles import read_json
+    from harness.eval.rundir import write_json_atomic
 
     (run,) = _load_runs("check", [args.dir])
     if args.write_baseline:

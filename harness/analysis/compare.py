@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from harness.eval.assets import read_fingerprint
-from harness.eval.config import HarnessError
+from harness.eval.config import EvalConfig, HarnessError
 from harness.eval.records import Run
+from harness.eval.rundir import RunDir
 from harness.metrics.stats import mcnemar_exact, spearman
 
 ERROR_KEYS = ("rotation_error_deg", "translation_error_m", "axis_angle_error_deg")
@@ -45,14 +46,14 @@ def scene_id(run: Run) -> str:
     if not c.get("asset"):
         return f"split {c.get('split', 'test')}"
     try:
-        fingerprint = read_fingerprint(run.path)
+        fingerprint = RunDir(run.path).fingerprint()
     except ValueError:  # a malformed one: the path, as for a run written before it
         fingerprint = None
     return f"objects {fingerprint['sha256']}" if fingerprint and "sha256" in fingerprint else f"asset {c['asset']}"
 
 
-DEFAULTS = {"split": "test", "depth_noise": "none", "viewpoint": "rig", "n_points": 1024, "policy": "grasp-pull"}
-"""The configuration a run label leaves unsaid."""
+DEFAULTS = {k: {f.name: f.default for f in dataclasses.fields(EvalConfig)}[k] for k in ("split", *SENSING_KEYS)}
+"""The configuration a run label leaves unsaid: :class:`~harness.eval.config.EvalConfig`'s defaults."""
 
 
 def run_label(run: Run) -> str:

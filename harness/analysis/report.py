@@ -15,7 +15,9 @@ import numpy as np
 from harness.analysis.compare import CompareError, compare_runs, run_label, scene_of, to_markdown
 from harness.analysis.objects import against_oracle_markdown, failure_words, objects_markdown
 from harness.analysis.sweep import ERROR_OF_KIND, predict_success
-from harness.eval.records import Run, load_run, read_json
+from harness.eval.jsonfiles import read_json
+from harness.eval.records import Run
+from harness.eval.rundir import load_run
 
 VIS_BINS = ((0.0, 0.4), (0.4, 0.8), (0.8, 1.0001))
 

@@ -16,8 +16,10 @@ from typing import Any
 import numpy as np
 
 from harness.eval.config import EvalConfig
-from harness.eval.records import Run, read_json
-from harness.eval.runner import run_eval, write_json_atomic
+from harness.eval.jsonfiles import read_json
+from harness.eval.records import Run
+from harness.eval.rundir import write_json_atomic
+from harness.eval.runner import run_eval
 
 DEFAULT_LEVELS: dict[str, list[float]] = {
     "rot_deg": [0.0, 5.0, 10.0, 20.0, 30.0],

@@ -6,7 +6,8 @@ It reaches tasks, policies and estimators only by name, through the registries o
 
 from harness.eval.config import PRESETS, EvalConfig, HarnessError, RunError, Shard, episode_seeds, run_seeds
 from harness.eval.merge import merge_shards
-from harness.eval.records import EpisodeRecord, Run, RunSummary, load_run, scan_records
+from harness.eval.records import EpisodeRecord, Run, RunSummary, scan_records
+from harness.eval.rundir import RunDir, load_run
 from harness.eval.runner import run_eval
 
 __all__ = [
@@ -15,6 +16,7 @@ __all__ = [
     "EvalConfig",
     "HarnessError",
     "Run",
+    "RunDir",
     "RunError",
     "RunSummary",
     "Shard",

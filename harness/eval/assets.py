@@ -11,8 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from harness.eval.config import EvalConfig, RunError
-
-ASSET_FILE = "asset.json"
+from harness.eval.rundir import RunDir
 
 
 def asset_fingerprint(asset: str | Path) -> dict[str, Any]:
@@ -30,26 +29,14 @@ def asset_fingerprint(asset: str | Path) -> dict[str, Any]:
     return {"path": str(root), "objects": objects, "sha256": digest.hexdigest()}
 
 
-def read_fingerprint(run_dir: Path) -> dict[str, Any] | None:
-    """A run directory's :data:`ASSET_FILE` (None where it has none; a malformed one is a
-    :class:`~harness.eval.records.ResultsError` naming it)."""
-    from harness.eval.records import read_json
-
-    path = Path(run_dir) / ASSET_FILE
-    if not path.exists():
-        return None
-    d = read_json(path)
-    return d if isinstance(d, dict) else None
-
-
 def check_asset_unchanged(out: Path, config: EvalConfig, has_records: bool) -> dict[str, Any] | None:
     """Refuse to add episodes to ``out`` when its objects changed since its episodes were
     recorded (moving the directory is fine); returns the fingerprint to keep as
-    :data:`ASSET_FILE` (None for a run without user objects)."""
+    ``asset.json`` (None for a run without user objects)."""
     if config.asset is None:
         return None
     now = asset_fingerprint(config.asset)
-    old = read_fingerprint(out) if has_records else None
+    old = RunDir(out).fingerprint() if has_records else None
     if old is not None:
         if old.get("objects") != now["objects"]:
             added = sorted(set(now["objects"]) - set(old.get("objects") or []))

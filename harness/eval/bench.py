@@ -29,6 +29,7 @@ from typing import Any
 
 from harness.eval.config import RunError
 from harness.eval.records import scan_records
+from harness.eval.rundir import EPISODES
 
 POLL_S = 0.02
 """How often a timed run's ``episodes.jsonl`` is checked for new records, seconds."""
@@ -45,7 +46,7 @@ def timed_eval(eval_args: list[str], out: Path) -> dict[str, Any]:
         RunError: the run failed (its last error line named).
     """
     cmd = [sys.executable, "-m", "harness.cli", "eval", *eval_args, "--out", str(out), "--quiet"]
-    path = out / "episodes.jsonl"
+    path = out / EPISODES
     arrivals: list[float] = []
     seen = 0
     with tempfile.TemporaryFile() as err:

@@ -24,8 +24,9 @@ import numpy as np
 from harness.contract.registry import RegistryError, parse_spec, parse_value
 from harness.eval.config import EvalConfig
 from harness.eval.jsonfiles import read_json
-from harness.eval.records import Run, load_run
-from harness.eval.runner import run_eval, write_json_atomic
+from harness.eval.records import Run
+from harness.eval.rundir import load_run, write_json_atomic
+from harness.eval.runner import run_eval
 from harness.metrics.stats import bootstrap_ci
 
 ERRORS = {"rot_deg": "rotation_error_deg", "trans_m": "translation_error_m", "front_m": "front_error_m"}

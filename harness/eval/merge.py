@@ -1,8 +1,8 @@
 """Joining the shard directories of a run (``apeloop eval --shard I/N``) into one run directory.
 
 :func:`merge_shards` reads each shard's ``config.json``, ``estimator.json``, ``episodes.jsonl``
-(through :func:`~harness.eval.records.scan_records`, the only reader), ``summary.json`` and
-``attempts.jsonl``; refuses shards that do not make one run; and writes the directory an
+``summary.json`` and ``attempts.jsonl`` (through :class:`~harness.eval.rundir.RunDir`, their
+only reader and writer); refuses shards that do not make one run; and writes the directory an
 unsharded ``apeloop eval`` would have written: the configuration without its shard, the records
 in the run's seed order, the summary :func:`~harness.eval.summary.summarize_run` computes from
 them. The summary's provenance adds ``merged_from`` (each shard's directory, shard, episode
@@ -19,20 +19,18 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import fcntl
 import json
 import os
 import secrets
 import shutil
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from harness.contract.errors import ApeloopError
-from harness.eval.assets import ASSET_FILE, read_fingerprint
 from harness.eval.config import EvalConfig, RunError, Shard, episode_seeds, run_seeds
-from harness.eval.records import SCHEMA_VERSION, EpisodeRecord, RunSummary, read_json, scan_records
-from harness.eval.runner import ATTEMPTS, write_json_atomic
+from harness.eval.records import SCHEMA_VERSION, EpisodeRecord, RunSummary
+from harness.eval.rundir import ASSET, CONFIG, ESTIMATOR, SUMMARY, RunDir, fsync_dir
 from harness.eval.summary import summarize_run
 
 SHARD_PROVENANCE = ("estimator", "git_revision", "versions", "python")
@@ -74,84 +72,36 @@ class ShardDir:
         return self.config.shard
 
 
-def _read_summary_provenance(path: Path) -> Mapping[str, Any] | None:
-    """The provenance of ``path/summary.json`` (None without one), after refusing a schema
-    version this apeloop does not know."""
-    summary = path / "summary.json"
-    if not summary.exists():
-        return None
-    data = read_json(summary)
-    provenance = data.get("provenance") if isinstance(data, dict) else None
-    if isinstance(provenance, dict):  # else from_dict says what is wrong
-        version = provenance.get("schema_version", 1)  # summaries before the field were version 1
-        if isinstance(version, bool) or not isinstance(version, int) or not 1 <= version <= SCHEMA_VERSION:
-            raise MergeError(
-                f"{summary}: schema version {version!r} is unknown to this apeloop (it reads 1 to"
-                f" {SCHEMA_VERSION}); merge with the apeloop that wrote it"
-            )
-    return dict(RunSummary.from_dict(data, str(summary)).provenance)
-
-
-def _read_attempts(path: Path) -> list[dict[str, Any]]:
-    """Earlier attempts in ``attempts.jsonl``; a torn last line is skipped, as a resume does."""
-    out: list[dict[str, Any]] = []
-    if path.exists():
-        for line in path.read_text().splitlines():
-            with contextlib.suppress(json.JSONDecodeError):
-                attempt = json.loads(line)
-                if isinstance(attempt, dict) and isinstance(attempt.get("seed"), int):
-                    out.append(attempt)
-    return out
-
-
 def read_shard(path: Path) -> ShardDir:
     """Read one shard directory; :class:`MergeError` (or a ``ResultsError``) naming the file."""
+    run = RunDir(path)
     if not path.is_dir():
         raise MergeError(f"{path}: no such directory")
-    if not (path / "config.json").exists():
-        raise MergeError(f"{path}: not an apeloop eval directory (no config.json)")
-    raw = read_json(path / "config.json")
+    raw = run.read_config()
+    if raw is None:
+        raise MergeError(f"{path}: not an apeloop eval directory (no {CONFIG})")
     try:
         config = EvalConfig.from_dict(raw) if isinstance(raw, dict) else None
     except ApeloopError as exc:
-        raise MergeError(f"{path / 'config.json'}: {exc}") from exc
+        raise MergeError(f"{run.file(CONFIG)}: {exc}") from exc
     if config is None:
-        raise MergeError(f"{path / 'config.json'}: a configuration is a JSON object, got {type(raw).__name__}")
+        raise MergeError(f"{run.file(CONFIG)}: a configuration is a JSON object, got {type(raw).__name__}")
     if config.shard is None:
-        raise MergeError(f"{path}: not a shard (its config.json has no shard); merge directories of eval --shard I/N")
-    provenance = _read_summary_provenance(path)
-    if (path / "estimator.json").exists():
-        options = read_json(path / "estimator.json")
-    elif provenance is not None and "estimator_options" in provenance:
-        options = provenance["estimator_options"]
-    else:
-        raise MergeError(f"{path}: no estimator.json, so what ran is unknown")
-    log = scan_records(path / "episodes.jsonl")
-    notes = log.notes(path / "episodes.jsonl")
+        raise MergeError(f"{path}: not a shard (its {CONFIG} has no shard); merge directories of eval --shard I/N")
+    summary = run.summary()  # its schema checked: a version this apeloop does not know is refused
+    provenance = None if summary is None else dict(summary.provenance)
+    options = run.estimator_options()
+    if options is None:
+        raise MergeError(f"{path}: no {ESTIMATOR}, so what ran is unknown")
+    log = run.records()
+    notes = run.record_notes(log)
     own = set(run_seeds(config))
     foreign = [r.seed for r in log.records if r.seed not in own]
     if foreign:  # the runner ignores them too (they count neither as done nor in the summary)
         notes.append(f"{path}: ignored {len(foreign)} records of seeds outside shard {config.shard}: {foreign[:10]}")
     records = [r for r in log.records if r.seed in own]
-    attempts = [a for a in _read_attempts(path / ATTEMPTS) if a["seed"] in own]
+    attempts = [a for a in run.attempts() if a["seed"] in own]
     return ShardDir(path, config, options, records, foreign, provenance, attempts, notes)
-
-
-@contextlib.contextmanager
-def _held(path: Path) -> Iterator[None]:
-    """Hold a shared lock on a shard's ``.lock`` while merging: a shard whose run is still going
-    is refused (naming its holder), and no run starts in it before the merge is done."""
-    lock = path / ".lock"
-    if not lock.exists():
-        yield
-        return
-    with lock.open("r") as fh:
-        try:
-            fcntl.flock(fh, fcntl.LOCK_SH | fcntl.LOCK_NB)
-        except BlockingIOError:
-            holder = fh.read().strip() or "another process"
-            raise MergeError(f"{path} is in use by {holder}; merge it when its run has finished") from None
-        yield
 
 
 def _differences(a: Any, b: Any) -> str:
@@ -162,7 +112,7 @@ def _differences(a: Any, b: Any) -> str:
 
 def _objects(path: Path) -> tuple[Any, Any] | None:
     """The objects and hash of a shard's ``asset.json`` (None without one)."""
-    d = read_fingerprint(path)  # a malformed one is an error naming it
+    d = RunDir(path).fingerprint()  # a malformed one is an error naming it
     return None if d is None else (d.get("objects"), d.get("sha256"))
 
 
@@ -275,53 +225,35 @@ def _check_out(out: Path) -> None:
         raise MergeError(f"--out {out} exists and is not empty; merge into a new directory")
 
 
-def _write_jsonl_atomic(path: Path, rows: Sequence[Mapping[str, Any]]) -> None:
-    """One JSON line per row, as the runner appends them, through a fsynced temporary file."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    with tmp.open("wb") as fh:
-        for row in rows:
-            fh.write((json.dumps(row) + "\n").encode())
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
-def _fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
 def _write(
     out: Path, shards: Sequence[ShardDir], config: EvalConfig, records: list[EpisodeRecord], summary: RunSummary
 ) -> None:
     """Write the merged run into a hidden directory beside ``out``, then rename it to ``out``
     (an empty ``out`` is replaced), so the output appears whole or not at all."""
     staging = out.parent / f".{out.name}.merge-{os.getpid()}-{secrets.token_hex(4)}"
+    run = RunDir(staging)
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         staging.mkdir()
-        write_json_atomic(staging / "config.json", config.to_dict())
-        write_json_atomic(staging / "estimator.json", shards[0].estimator_options)
-        if (fingerprint := read_fingerprint(shards[0].path)) is not None:
-            write_json_atomic(staging / ASSET_FILE, fingerprint)
-        _write_jsonl_atomic(staging / "episodes.jsonl", [r.to_dict() for r in records])
+        run.write(CONFIG, config.to_dict())
+        run.write(ESTIMATOR, shards[0].estimator_options)
+        if (fingerprint := RunDir(shards[0].path).fingerprint()) is not None:
+            run.write(ASSET, fingerprint)
+        run.write_records(records)
         order = {seed: i for i, seed in enumerate(run_seeds(config))}
         attempts = sorted((a for s in shards for a in s.attempts), key=lambda a: order[a["seed"]])  # stable
         if attempts:
-            _write_jsonl_atomic(staging / ATTEMPTS, attempts)
+            run.write_attempts(attempts)
         kept = {r.seed for r in records}
         for s in shards:  # rerun recordings (--rerun) of the merged episodes
-            for rrd in sorted((s.path / "rerun").glob("*.rrd")):
+            for rrd in sorted(RunDir(s.path).rerun.glob("*.rrd")):
                 if rrd.stem.isdigit() and int(rrd.stem) in kept:
-                    (staging / "rerun").mkdir(exist_ok=True)
-                    shutil.copy2(rrd, staging / "rerun" / rrd.name)
-        write_json_atomic(staging / "summary.json", summary.to_dict())
-        _fsync_dir(staging)
+                    run.rerun.mkdir(exist_ok=True)
+                    shutil.copy2(rrd, run.rerun / rrd.name)
+        run.write(SUMMARY, summary.to_dict())
+        fsync_dir(staging)
         os.replace(staging, out)
-        _fsync_dir(out.parent)
+        fsync_dir(out.parent)
     except (OSError, RunError) as exc:  # RunError: write_json_atomic's, naming the hidden file
         shutil.rmtree(staging, ignore_errors=True)
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
@@ -363,7 +295,7 @@ def merge_shards(
     _check_out(out)
     with contextlib.ExitStack() as stack:
         for p in paths:
-            stack.enter_context(_held(p))
+            stack.enter_context(RunDir(p).shared(MergeError, "merge it when its run has finished"))
         shards = sorted((read_shard(p) for p in paths), key=lambda s: s.shard.index)
         _check_one_run(shards)
         config = dataclasses.replace(shards[0].config, shard=None)

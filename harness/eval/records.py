@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from harness.contract.errors import ContractError
 from harness.contract.types import ArticulationEstimate
-from harness.eval.jsonfiles import ResultsError, jsonable, read_json
+from harness.eval.jsonfiles import ResultsError, jsonable
 from harness.metrics.pose import ArticulationErrors, articulation_errors
 
 SCHEMA_VERSION = 1
@@ -334,9 +334,13 @@ class RunSummary:
         """Parse and check a summary; :class:`ResultsError` names what is wrong."""
         if not isinstance(d, Mapping):
             raise ResultsError(f"{where}: expected a JSON object, got {type(d).__name__}")
-        version = d.get("provenance", {}).get("schema_version", 1)
-        if not isinstance(version, int) or version > SCHEMA_VERSION:
-            raise ResultsError(f"{where}: schema version {version!r}; this apeloop reads up to {SCHEMA_VERSION}")
+        provenance = d.get("provenance", {})
+        version = provenance.get("schema_version", 1) if isinstance(provenance, Mapping) else 1
+        if isinstance(version, bool) or not isinstance(version, int) or not 1 <= version <= SCHEMA_VERSION:
+            raise ResultsError(
+                f"{where}: schema version {version!r} is unknown to this apeloop (it reads 1 to {SCHEMA_VERSION});"
+                " read it with the apeloop that wrote it"
+            )
         try:
             metrics = dict(d["metrics"])
             return cls(
@@ -384,16 +388,3 @@ class Run:
         """Median over episodes of the target error ``key`` (+inf counts); nan for no episodes."""
         values = self.target_errors(key)
         return float(np.median(values)) if values else math.nan
-
-
-def load_run(path: str | Path) -> Run:
-    """Load ``summary.json`` and ``episodes.jsonl`` of a results directory (the run's seeds only)."""
-    p = Path(path)
-    summary_path, episodes_path = p / "summary.json", p / "episodes.jsonl"
-    if not summary_path.is_file() or not episodes_path.is_file():
-        raise ResultsError(f"{p}: not an apeloop eval results directory (needs summary.json and episodes.jsonl)")
-    summary = RunSummary.from_dict(read_json(summary_path), str(summary_path))
-    log = scan_records(episodes_path)
-    seeds = set(summary.provenance.get("seeds", []))
-    records = [r for r in log.records if not seeds or r.seed in seeds]
-    return Run(p, summary, records, tuple(log.notes(episodes_path)))

@@ -1,42 +1,34 @@
 """Runs behind ``apeloop eval``: a directory of episode records that resumes where it stopped.
 
-Files in the output directory:
-
-- ``config.json``: the resolved run configuration (a rerun must match it to resume).
-- ``estimator.json``: the estimator's resolved options (model weights' hashes included); a rerun
-  whose estimator resolves differently (say, a retrained checkpoint) refuses to resume.
-- ``episodes.jsonl``: one JSON record per episode (:class:`~harness.eval.records.EpisodeRecord`),
-  appended, flushed and fsynced as each finishes. A rerun into the same directory skips the
-  seeds already recorded; a torn last line left by a kill is cut off, never rewritten.
-- ``summary.json``: aggregates (:func:`~harness.eval.summary.summarize_run`), rewritten at the
-  end of a run.
+The directory's files (:mod:`harness.eval.rundir`, their only writer and reader) hold the
+resolved configuration and estimator options (a rerun must match both to resume: a retrained
+checkpoint resolves differently), the fingerprint of user objects, one record per episode,
+appended and fsynced as each finishes (a rerun skips the seeds already recorded; a torn last line
+left by a kill is cut off), the earlier attempts of retried episodes and the summary
+(:func:`~harness.eval.summary.summarize_run`), rewritten at the end of a run. An exclusive lock
+refuses a second run into the same directory while one is running.
 
 A run with a shard (``EvalConfig.shard``, ``--shard I/N``) runs and records only its shard's
 seeds (:func:`~harness.eval.config.run_seeds`) and resumes only as the same shard;
 :mod:`harness.eval.merge` joins the shards into one run's directory.
-
-JSON files are written to a temporary file, fsynced and renamed, so a kill leaves the old or
-the new file, never half of one. An exclusive lock on ``OUT/.lock`` refuses a second run into
-the same directory while one is running.
 """
 
 from __future__ import annotations
 
 import contextlib
 import dataclasses
-import fcntl
 import json
 import os
 import platform
 import subprocess
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
 from harness.contract.errors import ApeloopError
 from harness.contract.estimator import Estimator
 from harness.contract.registry import POLICIES, parse_spec
-from harness.eval.assets import ASSET_FILE, check_asset_unchanged
+from harness.eval.assets import check_asset_unchanged
 from harness.eval.config import RESUMABLE_FIELDS, EvalConfig, RunError, run_seeds
 from harness.eval.factory import (
     check_task_inputs,
@@ -47,19 +39,9 @@ from harness.eval.factory import (
     open_estimator,
     task_class,
 )
-from harness.eval.records import (
-    HARNESS_FAILURES,
-    SCHEMA_VERSION,
-    EpisodeRecord,
-    RecordLog,
-    RunSummary,
-    read_json,
-    scan_records,
-)
+from harness.eval.records import HARNESS_FAILURES, SCHEMA_VERSION, EpisodeRecord, RunSummary
+from harness.eval.rundir import ASSET, ATTEMPTS, CONFIG, ESTIMATOR, SUMMARY, RunDir
 from harness.eval.summary import summarize_run
-
-ATTEMPTS = "attempts.jsonl"
-"""Earlier attempts of episodes run again with ``--retry`` (seed, failure, error, timing)."""
 
 BACKENDS = ("mp", "ray")
 """Where workers run episodes: processes on this machine (``mp``) or Ray actors
@@ -67,70 +49,27 @@ BACKENDS = ("mp", "ray")
 records are the same, so a run resumes under either."""
 
 
-def write_json_atomic(path: Path, data: Any) -> None:
-    """Write ``data`` as JSON to ``path`` through a fsynced temporary file and a rename."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
-        with tmp.open("w") as fh:
-            fh.write(json.dumps(data, indent=2) + "\n")
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise RunError(f"cannot write {path}: {exc}") from exc
-
-
-@contextlib.contextmanager
-def _locked(out: Path) -> Iterator[None]:
-    """Hold an exclusive lock on ``out`` for the run; a second run is refused at once."""
-    try:
-        fh = (out / ".lock").open("a+")
-    except OSError as exc:
-        raise RunError(f"cannot write to output directory {out}: {exc}") from exc
-    try:
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            fh.seek(0)
-            holder = fh.read().strip() or "another process"
-            raise RunError(f"{out} is in use by {holder}; wait for it or choose another --out") from None
-        fh.seek(0)
-        fh.truncate()
-        fh.write(f"pid {os.getpid()} on {platform.node()}\n")
-        fh.flush()
-        yield
-    finally:
-        fh.close()
-
-
-def _check_estimator(out: Path, estimator: Estimator, has_records: bool) -> None:
+def _check_estimator(run: RunDir, estimator: Estimator, has_records: bool) -> None:
     """Refuse to add episodes of another estimator (same spec, other weights) to a run."""
     options = json.loads(json.dumps(estimator_config(estimator)))
-    path, summary = out / "estimator.json", out / "summary.json"
-    old = None  # the options the recorded episodes were run with
-    if has_records:
-        if path.exists():
-            old = read_json(path)
-        elif summary.exists():  # runs written before estimator.json
-            old = read_json(summary).get("provenance", {}).get("estimator_options")
+    old = run.estimator_options() if has_records else None  # what the recorded episodes ran with
     if old is not None and old != options:
         changed = sorted(k for k in set(old) | set(options) if old.get(k) != options.get(k))
         raise RunError(
-            f"{out} holds episodes of another estimator (changed: "
+            f"{run.path} holds episodes of another estimator (changed: "
             + ", ".join(f"{k} {old.get(k)!r} -> {options.get(k)!r}" for k in changed)
             + "); use a new --out or delete it"
         )
-    write_json_atomic(path, options)
+    run.write(ESTIMATOR, options)
 
 
-def _check_config(out: Path, config: EvalConfig, moved: bool = False) -> None:
+def _check_config(run: RunDir, config: EvalConfig, moved: bool = False) -> None:
     """Refuse to resume a directory that holds another run (the episode count and the fault
     limits may change: :data:`~harness.eval.config.RESUMABLE_FIELDS`; the shard may not; with
     ``moved``, its objects were found unchanged under another ``--asset`` path)."""
-    path = out / "config.json"
-    if path.exists():
-        old = read_json(path)
+    out = run.path
+    old = run.read_config()
+    if old is not None:
         try:
             kept = {k: getattr(config, k) for k in RESUMABLE_FIELDS}
             if moved and isinstance(old, dict) and old.get("asset"):
@@ -149,7 +88,7 @@ def _check_config(out: Path, config: EvalConfig, moved: bool = False) -> None:
             raise RunError(
                 f"{out} holds results of another run (changed: {what}); use a new --out or the same settings"
             )
-    write_json_atomic(path, config.to_dict())
+    run.write(CONFIG, config.to_dict())
 
 
 def provenance(config: EvalConfig, estimator: Estimator) -> dict[str, Any]:
@@ -219,47 +158,6 @@ def _session(
     from harness.eval.ray_workers import ray_session
 
     return ray_session(address, workers, note)
-
-
-def _append_line(fh: Any, data: dict[str, Any]) -> None:
-    """Append one JSON line to an unbuffered file and fsync it (a failed write leaves at most a
-    torn last line, which the next resume cuts off)."""
-    view = memoryview((json.dumps(data) + "\n").encode())
-    while view:
-        view = view[fh.write(view) :]
-    os.fsync(fh.fileno())
-
-
-def _retry(out: Path, log: RecordLog, seeds: set[int]) -> None:
-    """Take the records of ``seeds`` out of ``episodes.jsonl`` to run them again: first append
-    them to ``attempts.jsonl`` (fsynced), then write the file without them and rename it over
-    the old one, so a kill at any moment loses neither a record nor an earlier attempt."""
-    with (out / ATTEMPTS).open("ab", buffering=0) as fh:
-        for r in log.records:
-            if r.seed in seeds:
-                _append_line(fh, {"seed": r.seed, "failure": r.failure, "error": r.error, "timing": dict(r.timing)})
-    path = out / "episodes.jsonl"
-    tmp = path.with_name(".episodes.jsonl.tmp")
-    with tmp.open("wb") as fh:
-        for r in log.records:
-            if r.seed not in seeds:
-                fh.write((json.dumps(r.to_dict()) + "\n").encode())
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
-def _previous_attempts(out: Path) -> dict[int, list[dict[str, Any]]]:
-    """Earlier attempts of retried episodes, by seed (a torn last line is ignored)."""
-    path, attempts = out / ATTEMPTS, dict[int, list[dict[str, Any]]]()
-    if path.exists():
-        for line in path.read_text().splitlines():
-            try:
-                a = json.loads(line)
-            except json.JSONDecodeError:
-                continue
-            attempts.setdefault(int(a["seed"]), []).append(a)
-    return attempts
 
 
 def _check_backend(backend: str, address: str | None, workers: int) -> None:
@@ -336,8 +234,9 @@ def run_eval(
             out.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise RunError(f"cannot write to output directory {out}: {exc}") from exc
-        with _locked(out), _session(backend, address, workers, note) as workers:
-            summary = _run_locked(config, out, estimator, workers, rerun, note, on_episode, retry, backend)
+        run = RunDir(out)
+        with run.exclusive(), _session(backend, address, workers, note) as workers:
+            summary = _run_locked(config, run, estimator, workers, rerun, note, on_episode, retry, backend)
     finally:
         estimator.close()
     return summary
@@ -345,7 +244,7 @@ def run_eval(
 
 def _run_locked(
     config: EvalConfig,
-    out: Path,
+    run: RunDir,
     estimator: Estimator,
     workers: int,
     rerun: bool,
@@ -354,45 +253,36 @@ def _run_locked(
     retry: tuple[str, ...],
     backend: str,
 ) -> RunSummary:
-    episodes_path = out / "episodes.jsonl"
-    log = scan_records(episodes_path)
-    for line in log.notes(episodes_path):
+    log = run.records()
+    for line in run.record_notes(log):
         note(line)
-    fingerprint = check_asset_unchanged(out, config, bool(log.records))  # the same objects, wherever they lie
-    _check_config(out, config, moved=fingerprint is not None and (out / ASSET_FILE).exists())
-    _check_estimator(out, estimator, bool(log.records))
+    fingerprint = check_asset_unchanged(run.path, config, bool(log.records))  # the same objects, wherever they lie
+    _check_config(run, config, moved=fingerprint is not None and run.file(ASSET).exists())
+    _check_estimator(run, estimator, bool(log.records))
     if fingerprint is not None:
-        write_json_atomic(out / ASSET_FILE, fingerprint)
+        run.write(ASSET, fingerprint)
     wanted = run_seeds(config)  # the whole run's seeds, or its shard's
     again = {r.seed for r in log.records if r.failure in retry} & set(wanted)
     if again:
-        note(f"running {len(again)} episodes again ({', '.join(retry)}); earlier attempts kept in {out / ATTEMPTS}")
-        _retry(out, log, again)
-        log = scan_records(episodes_path)
+        note(f"running {len(again)} episodes again ({', '.join(retry)}); earlier attempts kept in {run.file(ATTEMPTS)}")
+        run.retry(log, again)
+        log = run.records()
     records = list(log.records)
-    previous = _previous_attempts(out)
+    previous = run.attempts_by_seed()
     done = {r.seed for r in records}
     todo = [s for s in wanted if s not in done]
     if workers > 0:  # the workers run their own estimators: free this one's process (and weights)
         estimator.close()  # its resolved options and provenance stay readable for the summary
-
-    def cannot_write(exc: OSError) -> RunError:  # a full disk: the records written so far stay
-        return RunError(f"cannot write {episodes_path}: {exc.strerror or exc}; rerun to resume")
-
-    with episodes_path.open("ab", buffering=0) as fh:
-        fh.truncate(log.valid_bytes)  # cut a torn tail; the valid records stay untouched
-        for record in _records(config, todo, workers, estimator, out / "rerun" if rerun else None, backend):
+    with run.appending(log) as append:
+        for record in _records(config, todo, workers, estimator, run.rerun if rerun else None, backend):
             if record.seed in previous:
                 record = dataclasses.replace(record, previous_attempts=previous[record.seed])
-            try:
-                _append_line(fh, record.to_dict())
-            except OSError as exc:
-                raise cannot_write(exc) from exc
+            append(record)
             records.append(record)
             if on_episode is not None:
                 on_episode(record, len(records), len(wanted))
     by_seed = {r.seed: r for r in records}
     ordered = [by_seed[s] for s in wanted if s in by_seed]
     summary = summarize_run(ordered, config, provenance(config, estimator))
-    write_json_atomic(out / "summary.json", summary.to_dict())
+    run.write(SUMMARY, summary.to_dict())
     return summary

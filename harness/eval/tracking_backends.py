@@ -23,7 +23,9 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, TypeGuard
 
-from harness.eval.records import EpisodeRecord, read_json
+from harness.eval.jsonfiles import read_json
+from harness.eval.records import EpisodeRecord
+from harness.eval.rundir import CONFIG, ESTIMATOR, SUMMARY
 
 Scalar = bool | int | float | str | None
 Row = dict[str, Scalar]
@@ -107,7 +109,7 @@ class RunFiles:
     def read(cls, out: Path, project: str | None) -> RunFiles:
         """Read the configuration files of ``out`` (written before its first episode)."""
         name = project or os.environ.get("WANDB_PROJECT") or DEFAULT_PROJECT
-        return cls(out, name, read_json(out / "config.json"), read_json(out / "estimator.json"))
+        return cls(out, name, read_json(out / CONFIG), read_json(out / ESTIMATOR))
 
 
 class Backend(abc.ABC):
@@ -233,7 +235,7 @@ BACKENDS: dict[str, Callable[[RunFiles], Backend]] = {"wandb": WandbBackend, "te
 
 def read_summary(out: Path) -> dict[str, Any]:
     """``summary.json`` of ``out``, as the run wrote it."""
-    summary = read_json(out / "summary.json")
+    summary = read_json(out / SUMMARY)
     if not isinstance(summary, dict):
-        raise TypeError(f"{out / 'summary.json'} is not a JSON object")
+        raise TypeError(f"{out / SUMMARY} is not a JSON object")
     return summary

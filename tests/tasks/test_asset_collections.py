@@ -110,7 +110,7 @@ def test_the_dev_laptops_as_one_collection(tmp_path: Path) -> None:
 def test_a_run_over_a_collection_resumes_and_reports_per_object(tmp_path: Path) -> None:
     from harness.cli import main
     from harness.eval.config import EvalConfig, episode_seeds
-    from harness.eval.records import load_run
+    from harness.eval.rundir import load_run
     from harness.eval.runner import run_eval
 
     root = tmp_path / "set"

@@ -18,7 +18,8 @@ import pytest
 from harness.analysis.gate import GATED_ERRORS, Baseline, GateError, Violation, check, make_baseline
 from harness.cli import main
 from harness.eval.config import EvalConfig
-from harness.eval.records import EpisodeRecord, Run, read_json
+from harness.eval.jsonfiles import read_json
+from harness.eval.records import EpisodeRecord, Run
 from harness.eval.summary import summarize_run
 from harness.metrics import ArticulationErrors, JointErrors, PartErrors, bootstrap_median_ci, wilson_interval
 

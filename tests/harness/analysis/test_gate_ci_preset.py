@@ -9,7 +9,7 @@ import pytest
 from harness.analysis.gate import Baseline, GateError, check
 from harness.cli import main
 from harness.eval.config import PRESETS, EvalConfig
-from harness.eval.records import load_run
+from harness.eval.rundir import load_run
 from harness.eval.runner import run_eval
 
 pytestmark = pytest.mark.sim

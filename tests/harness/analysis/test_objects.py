@@ -24,7 +24,8 @@ from harness.analysis.objects import (
 from harness.cli import main
 from harness.contract.types import ArticulationEstimate
 from harness.eval.config import EvalConfig, episode_seeds
-from harness.eval.records import SCHEMA_VERSION, EpisodeRecord, Run, load_run
+from harness.eval.records import SCHEMA_VERSION, EpisodeRecord, Run
+from harness.eval.rundir import load_run
 from harness.eval.summary import summarize_run
 from harness.metrics import ArticulationErrors, JointErrors, PartErrors
 

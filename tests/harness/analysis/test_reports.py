@@ -9,7 +9,7 @@ from harness.analysis.compare import compare_runs
 from harness.analysis.sweep import run_sweep
 from harness.cli import main
 from harness.eval.config import EvalConfig
-from harness.eval.records import load_run
+from harness.eval.rundir import load_run
 from harness.eval.runner import run_eval
 from harness.metrics.stats import mcnemar_exact
 

@@ -17,7 +17,8 @@ from harness.contract.categories import DRAWER
 from harness.contract.registry import RegistryError, parse_spec
 from harness.eval import curve, runner
 from harness.eval.config import EvalConfig
-from harness.eval.records import EpisodeRecord, load_run
+from harness.eval.records import EpisodeRecord
+from harness.eval.rundir import load_run
 from harness.metrics.pose import ArticulationErrors, JointErrors, PartErrors
 
 pytestmark = pytest.mark.unit

@@ -13,10 +13,11 @@ from typing import Any
 import pytest
 
 from harness.cli import main
-from harness.eval import merge, runner
+from harness.eval import merge, rundir, runner
 from harness.eval.config import EvalConfig, RunError, Shard, episode_seeds
 from harness.eval.merge import MergeError, merge_shards
-from harness.eval.records import ResultsError, load_run, scan_records
+from harness.eval.records import ResultsError, scan_records
+from harness.eval.rundir import load_run
 from tests.harness.eval.synthetic import fake_episodes, synthetic_record
 
 pytestmark = pytest.mark.unit
@@ -159,7 +160,7 @@ def test_what_does_not_make_one_run_is_refused_with_nothing_written(
     root.mkdir()
     dirs = make(_shards(root), root)
     out = tmp_path / "merged"
-    with pytest.raises(MergeError) as info:
+    with pytest.raises((MergeError, ResultsError)) as info:  # ResultsError: a malformed file, named
         merge_shards(dirs, out)
     assert fragment in str(info.value)
     _nothing_written(tmp_path, out)
@@ -258,7 +259,7 @@ def test_a_failed_write_leaves_nothing(
     fault: str, tmp_path: Path, fake: list[list[int]], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     dirs = _shards(tmp_path / "shards")
-    real_write, real_replace = merge.write_json_atomic, merge.os.replace
+    real_write, real_replace = rundir.write_json_atomic, merge.os.replace
 
     def full_disk(path: Path, data: Any) -> None:  # as write_json_atomic reports it
         if path.name == "summary.json":
@@ -271,7 +272,7 @@ def test_a_failed_write_leaves_nothing(
         real_replace(src, dst)
 
     if fault == "summary":
-        monkeypatch.setattr(merge, "write_json_atomic", full_disk)
+        monkeypatch.setattr(rundir, "write_json_atomic", full_disk)
     else:
         monkeypatch.setattr(merge.os, "replace", no_rename)
     with pytest.raises(MergeError, match=rf"cannot write {tmp_path / 'merged'}: .*(No space left|cross-device)"):

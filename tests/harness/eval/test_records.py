@@ -17,6 +17,7 @@ import pytest
 from harness.contract import ArticulationEstimate, ContractError
 from harness.contract.geometry import make_pose
 from harness.eval.config import EvalConfig
+from harness.eval.jsonfiles import read_json
 from harness.eval.records import (
     SCHEMA_VERSION,
     EpisodeRecord,
@@ -26,9 +27,8 @@ from harness.eval.records import (
     Run,
     RunSummary,
     jsonable,
-    load_run,
-    read_json,
 )
+from harness.eval.rundir import load_run
 from harness.eval.summary import summarize_run
 from harness.metrics import ArticulationErrors, JointErrors, PartErrors, articulation_errors
 
@@ -372,7 +372,7 @@ def test_diagnostics_cannot_overwrite_the_records_fields() -> None:
 
 
 def test_load_run_tells_what_it_dropped(tmp_path: Path) -> None:
-    from harness.eval.records import load_run
+    from harness.eval.rundir import load_run
 
     rec = EpisodeRecord(5, True, None, None, TIMING).to_dict()
     summary = {
