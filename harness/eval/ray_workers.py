@@ -26,26 +26,18 @@ Ray is imported only here, and this module only when the Ray backend is asked fo
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import logging
 import socket
 import tempfile
-import time
 import traceback
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
 from harness.eval.config import EvalConfig, RunError
 from harness.eval.records import EpisodeRecord
-from harness.eval.workers import (
-    EpisodeKit,
-    check_respawns,
-    failed_record,
-    open_kit,
-    startup_failure,
-    timeout_cause,
-)
+from harness.eval.scheduling import Event, Slot, schedule
+from harness.eval.workers import EpisodeKit, open_kit
 
 INSTALL_HINT = "pip install 'apeloop[ray]'"
 """How to get the backend's one dependency."""
@@ -162,25 +154,15 @@ class EpisodeActor:
             self.kit = None
 
 
-@dataclasses.dataclass(eq=False)  # compared by identity
-class _Slot:
-    """One actor as the driver sees it.
+class _Actor(Slot):
+    """One actor as the driver sees it: its handle, its ``ready()`` call until that answers,
+    and the ``run()`` call of the episode it runs."""
 
-    Attributes:
-        actor: Its handle.
-        born: When it was created (monotonic seconds).
-        starting: Its ``ready()`` call until that answers, then None.
-        seed: The episode it runs, if any.
-        started: When that episode's call was made.
-        call: That episode's ``run()`` call.
-    """
-
-    actor: Any
-    born: float
-    starting: Any
-    seed: int | None = None
-    started: float = 0.0
-    call: Any = None
+    def __init__(self, actor: Any) -> None:
+        super().__init__()
+        self.actor = actor
+        self.starting: Any = actor.ready.remote()
+        self.call: Any = None
 
 
 def _crash_cause(ray: Any, exc: BaseException) -> tuple[str, str]:
@@ -191,37 +173,61 @@ def _crash_cause(ray: Any, exc: BaseException) -> tuple[str, str]:
     return "worker_crashed", f"worker process exited ({type(exc).__name__}: {_one_line(exc)})"
 
 
-def _collect(
-    ray: Any, slot: _Slot, done: set[Any], rerun_dir: Path | None
-) -> tuple[EpisodeRecord | None, tuple[str, str] | None]:
-    """Take the outcome of the slot's finished call, if one finished: ``(record, None)``, or
-    ``(None, cause)`` for an actor to replace, or ``(None, None)`` (nothing, or it got ready).
+class _Actors:
+    """Ray actors, one CPU each, as a :class:`~harness.eval.scheduling.WorkerPool`; the driver
+    writes the rerun recordings the actors send back."""
 
-    Raises:
-        RunError: the actor could not build its kit (the error's last line named).
-    """
-    if slot.starting is not None and slot.starting in done:
-        ref, slot.starting = slot.starting, None
-        try:
-            fatal = ray.get(ref)
-        except ray.exceptions.RayError as exc:  # died while starting: replaced, nothing recorded
-            return None, _crash_cause(ray, exc)
-        if fatal is not None:
-            raise startup_failure(fatal)
-        return None, None
-    if slot.call is not None and slot.call in done:
-        ref, slot.call = slot.call, None  # this call's one outcome is taken here
-        try:
-            outcome: tuple[EpisodeRecord, bytes | None] = ray.get(ref)
-        except ray.exceptions.RayError as exc:
-            return None, _crash_cause(ray, exc)
-        record, blob = outcome
-        slot.seed = None
-        if blob is not None and rerun_dir is not None:
-            rerun_dir.mkdir(parents=True, exist_ok=True)
-            (rerun_dir / f"{record.seed}.rrd").write_bytes(blob)
-        return record, None
-    return None, None
+    def __init__(self, ray: Any, config: EvalConfig, factory: KitFactory, rerun_dir: Path | None) -> None:
+        self.ray, self.config, self.factory, self.rerun_dir = ray, config, factory, rerun_dir
+        self.actor_class = ray.remote(num_cpus=1, max_restarts=0, max_task_retries=0)(EpisodeActor)
+
+    def spawn(self) -> _Actor:
+        return _Actor(self.actor_class.remote(self.config, self.factory))
+
+    def send(self, slot: _Actor, seed: int) -> None:
+        slot.call = slot.actor.run.remote(seed, self.rerun_dir is not None)
+
+    def events(self, pool: Sequence[_Actor]) -> dict[_Actor, Event]:
+        pending = [r for s in pool for r in (s.starting, s.call) if r is not None]
+        done = set(self.ray.wait(pending, num_returns=1, timeout=0.05)[0]) if pending else set()
+        news = {s: e for s in pool if (e := self._collect(s, done)) is not None}
+        return news
+
+    def _collect(self, slot: _Actor, done: set[Any]) -> Event | None:
+        """The outcome of the slot's finished call, if one finished (each call's one outcome is
+        taken here)."""
+        ray = self.ray
+        if slot.starting is not None and slot.starting in done:
+            ref, slot.starting = slot.starting, None
+            try:
+                fatal = ray.get(ref)
+            except ray.exceptions.RayError as exc:  # died while starting: replaced, nothing recorded
+                return Event("crashed", _crash_cause(ray, exc))
+            return Event("ready") if fatal is None else Event("fatal", fatal)
+        if slot.call is not None and slot.call in done:
+            ref, slot.call = slot.call, None
+            try:
+                outcome: tuple[EpisodeRecord, bytes | None] = ray.get(ref)
+            except ray.exceptions.RayError as exc:
+                return Event("crashed", _crash_cause(ray, exc))
+            record, blob = outcome
+            if blob is not None and self.rerun_dir is not None:
+                self.rerun_dir.mkdir(parents=True, exist_ok=True)
+                (self.rerun_dir / f"{record.seed}.rrd").write_bytes(blob)
+            return Event("record", record)
+        return None
+
+    def kill(self, slot: _Actor) -> None:
+        self.ray.kill(slot.actor)
+
+    def stop(self, pool: Sequence[_Actor]) -> None:
+        """Ask every actor to close its kit (5 s at most), then kill them all."""
+        closing = [s.actor.close.remote() for s in pool]
+        if closing:
+            self.ray.wait(closing, num_returns=len(closing), timeout=5.0)
+        for s in pool:
+            with contextlib.suppress(Exception):
+                self.ray.kill(s.actor)
 
 
 def run_ray(
@@ -233,7 +239,8 @@ def run_ray(
     rerun_dir: Path | None = None,
     make_kit: KitFactory | None = None,
 ) -> Iterator[EpisodeRecord]:
-    """Yield one record per seed (in completion order), running ``workers`` Ray actors.
+    """Yield one record per seed (in completion order), running ``workers`` Ray actors
+    (:func:`~harness.eval.scheduling.schedule` watches and replaces them).
 
     Needs a connection to Ray (:func:`ray_session`, or the caller's ``ray.init``).
 
@@ -247,58 +254,5 @@ def run_ray(
         rerun_dir: Where the driver writes the actors' rerun recordings (None: none).
         make_kit: Builds each actor's kit (None: :func:`~harness.eval.workers.open_kit`).
     """
-    ray = import_ray()
-    actor_class = ray.remote(num_cpus=1, max_restarts=0, max_task_retries=0)(EpisodeActor)
-    factory = make_kit or open_kit
-
-    def spawn() -> _Slot:
-        actor = actor_class.remote(config, factory)
-        return _Slot(actor, time.monotonic(), actor.ready.remote())
-
-    queue = list(seeds)
-    pool: list[_Slot] = []
-    try:
-        pool = [spawn() for _ in range(min(workers, len(queue)))]
-        respawns = 0
-        while queue or any(s.seed is not None for s in pool):
-            for s in pool:
-                if s.starting is None and s.seed is None and queue:
-                    s.seed, s.started = queue.pop(0), time.monotonic()
-                    s.call = s.actor.run.remote(s.seed, rerun_dir is not None)
-            pending = [r for s in pool for r in (s.starting, s.call) if r is not None]
-            done = set(ray.wait(pending, num_returns=1, timeout=0.05)[0]) if pending else set()
-            retired: list[_Slot] = []
-            for i, s in enumerate(pool):
-                record, cause = _collect(ray, s, done, rerun_dir)
-                if record is not None:
-                    yield record
-                    continue
-                now = time.monotonic()
-                if cause is None and s.call is not None and now - s.started > episode_timeout:
-                    cause = timeout_cause(episode_timeout)
-                elif cause is None and s.starting is not None and now - s.born > startup_timeout:
-                    raise RunError(f"evaluation worker did not start within {startup_timeout:.0f} s")
-                if cause is not None:
-                    respawns += 1
-                    check_respawns(respawns, workers, len(seeds), cause[1])
-                    seed = s.seed
-                    ray.kill(s.actor)
-                    if queue:  # replaced only while seeds wait for it: a cluster's actor costs a build
-                        pool[i] = spawn()
-                    else:
-                        retired.append(s)
-                    if seed is not None:
-                        yield failed_record(seed, *cause)
-            pool = [s for s in pool if s not in retired]
-    finally:
-        _stop(ray, pool)
-
-
-def _stop(ray: Any, pool: list[_Slot]) -> None:
-    """Ask every actor to close its kit (5 s at most), then kill them all."""
-    closing = [s.actor.close.remote() for s in pool]
-    if closing:
-        ray.wait(closing, num_returns=len(closing), timeout=5.0)
-    for s in pool:
-        with contextlib.suppress(Exception):
-            ray.kill(s.actor)
+    backend = _Actors(import_ray(), config, make_kit or open_kit, rerun_dir)
+    yield from schedule(backend, seeds, workers, episode_timeout, startup_timeout)

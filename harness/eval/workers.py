@@ -25,15 +25,16 @@ import os
 import sys
 import time
 import traceback
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
 from harness.contract.estimator import Estimator
 from harness.contract.policy import Policy
-from harness.eval.config import EvalConfig, RunError
+from harness.eval.config import EvalConfig
 from harness.eval.records import EpisodeRecord
+from harness.eval.scheduling import Event, Slot, schedule
 
 WARM_UP_SEED = 0
 """The reset a worker renders once before it is ready (every episode resets with its own seed)."""
@@ -173,8 +174,11 @@ WorkerMain = Callable[[EvalConfig, Connection, "Path | None"], None]
 every seed it receives with ``("record", EpisodeRecord)``; ``None`` tells it to stop."""
 
 
-class _Worker:
+class _Worker(Slot):
+    """A worker process and the driver's end of its pipe."""
+
     def __init__(self, config: EvalConfig, ctx: Any, rerun_dir: Path | None, main: WorkerMain) -> None:
+        super().__init__()
         self.conn, child = ctx.Pipe()
         with one_thread_pools():
             environ = dict(os.environ)
@@ -182,9 +186,6 @@ class _Worker:
         self.proc = ctx.Process(target=_start_worker, args=args, daemon=True)
         self.proc.start()
         child.close()
-        self.seed: int | None = None
-        self.started = 0.0
-        self.ready = False
 
     def kill(self) -> None:
         if self.proc.is_alive():
@@ -193,27 +194,51 @@ class _Worker:
         self.conn.close()
 
 
-def failed_record(seed: int, failure: str, error: str) -> EpisodeRecord:
-    """The record of an episode its worker did not finish (``worker_crashed``, ``worker_timeout``)."""
-    timing = {"estimate_s": 0.0, "policy_s": 0.0, "sim_s": 0.0, "episode_s": 0.0}
-    return EpisodeRecord(seed=seed, success=False, failure=failure, error=error, timing=timing)
+class _Processes:
+    """Worker processes forked from the worker server, as a :class:`WorkerPool`."""
 
+    def __init__(self, config: EvalConfig, rerun_dir: Path | None, main: WorkerMain) -> None:
+        self.config, self.rerun_dir, self.main = config, rerun_dir, main
+        self.ctx = worker_context()
 
-def timeout_cause(episode_timeout: float) -> tuple[str, str]:
-    """Failure class and message of an episode its watchdog cut."""
-    return "worker_timeout", f"episode exceeded the {episode_timeout:.0f} s watchdog"
+    def spawn(self) -> _Worker:
+        return _Worker(self.config, self.ctx, self.rerun_dir, self.main)
 
+    def send(self, slot: _Worker, seed: int) -> None:
+        slot.conn.send(seed)
 
-def startup_failure(text: str) -> RunError:
-    """The error of a worker that could not build its kit (``text``: its traceback)."""
-    return RunError(f"evaluation worker failed to start: {text.strip().splitlines()[-1]}")
+    def events(self, pool: Sequence[_Worker]) -> dict[_Worker, Event]:
+        news: dict[_Worker, Event] = {}
+        for w in pool:
+            kind = None
+            if w.conn.poll(0.05):
+                try:
+                    kind, payload = w.conn.recv()
+                except (EOFError, OSError):  # the pipe closed: the process is gone
+                    kind = "dead"
+                if kind != "dead":
+                    news[w] = Event(kind, payload)
+                    continue
+            if kind == "dead" or not w.proc.is_alive():
+                w.proc.join(timeout=5)
+                news[w] = Event("crashed", ("worker_crashed", f"worker process exited with code {w.proc.exitcode}"))
+        if not news:
+            time.sleep(0.01)
+        return news
 
+    def kill(self, slot: _Worker) -> None:
+        slot.kill()
 
-def check_respawns(respawns: int, workers: int, seeds: int, cause: str) -> None:
-    """Give up when workers die more often than the run could need (every seed's worker once,
-    and twice the pool besides)."""
-    if respawns > 2 * workers + seeds:
-        raise RunError(f"evaluation workers keep dying ({cause}); giving up")
+    def stop(self, pool: Sequence[_Worker]) -> None:
+        for w in pool:
+            try:
+                if w.proc.is_alive():
+                    w.conn.send(None)
+            except (OSError, BrokenPipeError):
+                pass
+        for w in pool:
+            w.proc.join(timeout=5)
+            w.kill()
 
 
 def run_parallel(
@@ -225,7 +250,8 @@ def run_parallel(
     rerun_dir: Path | None = None,
     worker_main: WorkerMain = _worker_main,
 ) -> Iterator[EpisodeRecord]:
-    """Yield one record per seed (in completion order), running ``workers`` processes.
+    """Yield one record per seed (in completion order), running ``workers`` processes
+    (:func:`~harness.eval.scheduling.schedule` watches and replaces them).
 
     Args:
         config: The run's configuration (each worker builds its task, estimator and policy).
@@ -237,65 +263,4 @@ def run_parallel(
         rerun_dir: Where workers write rerun recordings (None: none).
         worker_main: The workers' body (tests replace it; see :data:`WorkerMain`).
     """
-    ctx = worker_context()
-    queue = list(seeds)
-    pool: list[_Worker] = []
-    make: Callable[[], _Worker] = lambda: _Worker(config, ctx, rerun_dir, worker_main)  # noqa: E731
-    try:
-        pool = [make() for _ in range(min(workers, len(queue)))]
-        born = {id(w): time.monotonic() for w in pool}
-        respawns = 0
-        while queue or any(w.seed is not None for w in pool):
-            for w in pool:
-                if w.seed is None and w.ready and queue:
-                    w.seed, w.started = queue.pop(0), time.monotonic()
-                    w.conn.send(w.seed)
-            progressed = False
-            for i, w in enumerate(pool):
-                kind = None
-                if w.conn.poll(0.05):
-                    try:
-                        kind, payload = w.conn.recv()
-                    except (EOFError, OSError):
-                        kind, payload = "dead", None
-                    progressed = True
-                    if kind == "ready":
-                        w.ready = True
-                    elif kind == "record":
-                        w.seed = None
-                        yield payload
-                    elif kind == "fatal":
-                        raise startup_failure(payload)
-                    if kind != "dead":
-                        continue
-                now = time.monotonic()
-                cause = None
-                if kind == "dead" or not w.proc.is_alive():
-                    w.proc.join(timeout=5)
-                    cause = ("worker_crashed", f"worker process exited with code {w.proc.exitcode}")
-                elif w.seed is not None and now - w.started > episode_timeout:
-                    cause = timeout_cause(episode_timeout)
-                elif not w.ready and now - born[id(w)] > startup_timeout:
-                    raise RunError(f"evaluation worker did not start within {startup_timeout:.0f} s")
-                if cause is not None:
-                    respawns += 1
-                    check_respawns(respawns, workers, len(seeds), cause[1])
-                    seed = w.seed
-                    w.kill()
-                    pool[i] = make()
-                    born[id(pool[i])] = time.monotonic()
-                    if seed is not None:
-                        yield failed_record(seed, *cause)
-                    progressed = True
-            if not progressed:
-                time.sleep(0.01)
-    finally:
-        for w in pool:
-            try:
-                if w.proc.is_alive():
-                    w.conn.send(None)
-            except (OSError, BrokenPipeError):
-                pass
-        for w in pool:
-            w.proc.join(timeout=5)
-            w.kill()
+    yield from schedule(_Processes(config, rerun_dir, worker_main), seeds, workers, episode_timeout, startup_timeout)
