@@ -12,7 +12,6 @@ strings ``NAME[:key=value,...]`` and found in :data:`~harness.contract.registry.
 from __future__ import annotations
 
 import abc
-from typing import ClassVar
 
 from harness.contract.errors import ApeloopError
 from harness.contract.types import ArticulationEstimate, Observation
@@ -38,9 +37,6 @@ class Estimator(abc.ABC):
     before each one, for estimators that draw random numbers.
     """
 
-    privileged: ClassVar[bool] = False
-    """Asks for ground truth; granted only to the harness's own oracle classes."""
-
     def prepare(self, category: str) -> None:  # noqa: B027  (optional hook)
         """Get ready for observations of ``category`` before any episode runs: load and check
         weights, refuse what would make every estimate fail (raise :class:`EstimatorError`)."""
@@ -52,7 +48,8 @@ class Estimator(abc.ABC):
         """Release what the estimator holds (processes, devices); called once, after the last episode."""
 
     def receive_ground_truth(self, ground_truth: ArticulationEstimate) -> None:
-        """Privileged estimators only: the ground truth of the coming observation (camera frame)."""
+        """apeloop's own oracles only (by class, :data:`harness.eval.factory.PRIVILEGED`; no flag
+        or subclass grants it): the ground truth of the coming observation (camera frame)."""
         raise EstimatorError(f"{type(self).__name__} is not privileged and cannot receive ground truth")
 
     @abc.abstractmethod

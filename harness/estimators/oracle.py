@@ -14,8 +14,6 @@ from harness.contract.geometry import axis_angle_matrix
 class OracleEstimator(Estimator):
     """Returns the ground truth: the upper bound every other estimator is measured against."""
 
-    privileged = True
-
     def __init__(self) -> None:
         self._truth: ArticulationEstimate | None = None
 

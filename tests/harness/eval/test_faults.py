@@ -68,6 +68,12 @@ def _children(pid: int) -> Iterator[int]:
     yield from (int(p) for p in out.split())
 
 
+def _running(pid: int) -> bool:
+    """Whether the process is on a CPU or runnable (``R`` in /proc/PID/stat), not asleep."""
+    time.sleep(0.01)
+    return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "R"
+
+
 def _worker_pids(main: int) -> list[int]:
     """The evaluation workers of a run: the processes its worker server (the run's child that runs
     multiprocessing's fork server) forked, not their estimator processes."""
@@ -103,12 +109,16 @@ def test_a_killed_worker_is_recorded_and_the_run_goes_on(tmp_path: Path) -> None
     proc = _start(out, n, "--workers", "1")
     _wait(lambda: len(_seeds(out)) >= 1)
     (worker,) = _worker_pids(proc.pid)
+    # killed inside an episode: the worker is running (an idle one waits on its pipe, asleep)
+    _wait(lambda: all(_running(worker) for _ in range(3)))
+    held = len(_seeds(out))
     os.kill(worker, signal.SIGKILL)
     assert proc.wait(timeout=600) == 0, proc.stderr.read()[-2000:] if proc.stderr else ""
     records = scan_records(out / "episodes.jsonl").records
     assert sorted(r.seed for r in records) == sorted(episode_seeds(4, n))
     crashed = [r for r in records if r.failure == "worker_crashed"]
-    assert len(crashed) <= 1 and all("exited with code -9" in (r.error or "") for r in crashed)
+    assert len(crashed) == 1, f"no crash recorded for the episode the killed worker held ({held} done before)"
+    assert "exited with code -9" in (crashed[0].error or "")
     assert sum(r.failure is None for r in records) >= n - 1
 
 
@@ -136,10 +146,13 @@ def test_a_stopped_worker_is_cut_by_the_watchdog_and_retried(tmp_path: Path) -> 
 
 def test_a_second_run_into_a_directory_in_use_is_refused(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    first = _start(out, 30, "--workers", "0")
+    # enough episodes that the first run cannot finish while the second starts up (an oracle
+    # laptop episode takes a third of a second; the second's imports take seconds)
+    first = _start(out, 1000, "--workers", "0")
     try:
         _wait(lambda: (out / "config.json").exists())
-        second = subprocess.run(_args(out, 30, "--workers", "0"), capture_output=True, text=True, timeout=300)
+        second = subprocess.run(_args(out, 1000, "--workers", "0"), capture_output=True, text=True, timeout=300)
+        assert first.poll() is None, "the first run ended before the second tried: the test proved nothing"
         assert second.returncode == 2
         (line,) = second.stderr.strip().splitlines()
         assert "is in use by pid" in line and str(first.pid) in line
