@@ -15,6 +15,7 @@ from harness.contract.registry import (
     RegistryError,
     parse_spec,
 )
+from harness.contract.task import STEP_KEYS, StepResult, Task, check_task
 from harness.contract.types import (
     JOINT_TYPES,
     ArticulationEstimate,
@@ -34,6 +35,7 @@ __all__ = [
     "JOINT_TYPES",
     "LAPTOP",
     "POLICIES",
+    "STEP_KEYS",
     "TASKS",
     "VIEWPOINTS",
     "ApeloopError",
@@ -53,5 +55,8 @@ __all__ = [
     "Registry",
     "RegistryError",
     "RobotState",
+    "StepResult",
+    "Task",
+    "check_task",
     "parse_spec",
 ]

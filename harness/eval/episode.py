@@ -17,6 +17,7 @@ from harness.contract.errors import ContractError
 from harness.contract.estimator import Estimator
 from harness.contract.geometry import invert_pose
 from harness.contract.policy import Policy, PolicyError
+from harness.contract.task import StepResult, Task, check_task
 from harness.contract.types import ArticulationEstimate
 from harness.eval.config import EvalConfig
 from harness.eval.factory import is_privileged
@@ -45,7 +46,7 @@ def _episode(
     """The episode's record and the observed cloud (camera frame; None if there was none)."""
     t_start = time.perf_counter()
     env.reset(seed=seed)
-    task = env.unwrapped
+    task = check_task(env.unwrapped)
     timing = {"estimate_s": 0.0, "policy_s": 0.0, "sim_s": 0.0}
     cap = task.capture()
     gt_world: ArticulationEstimate = task.ground_truth()
@@ -60,14 +61,14 @@ def _episode(
         "timing": timing,
         "ground_truth": gt_world,
         "camera_extrinsics": np.asarray(cap.extrinsics, dtype=np.float64),
-        "visible_ratio": task.visible_ratio(cap),
+        "visible_ratio": dict(task.visible_ratio(cap)),
     }
 
     def finish(**more: Any) -> EpisodeRecord:
         fields.update(more)
-        info = task.evaluate()
-        fields["success"] = bool(info["success"][0]) and fields["failure"] is None
-        fields["progress"] = float(info["progress"][0])
+        state = StepResult.from_info(task.evaluate())
+        fields["success"] = state.success and fields["failure"] is None
+        fields["progress"] = state.progress
         timing["episode_s"] = time.perf_counter() - t_start
         return EpisodeRecord(**fields)
 
@@ -105,7 +106,7 @@ def _episode(
     return finish(**_act(env, task, policy, timing)), obs.points
 
 
-def _act(env: Any, task: Any, policy: Policy, timing: dict[str, float]) -> dict[str, Any]:
+def _act(env: Any, task: Task, policy: Policy, timing: dict[str, float]) -> dict[str, Any]:
     """Step the simulator with the policy's actions until it is done, the task succeeds or time
     runs out; returns the record's execution fields."""
     t0 = time.perf_counter()
@@ -115,11 +116,11 @@ def _act(env: Any, task: Any, policy: Policy, timing: dict[str, float]) -> dict[
     robot = task.robot_state()
     while (action := policy.act(robot)) is not None:
         _, _, terminated, truncated, info = env.step(action)
+        step = StepResult.from_info(info)
         robot = task.robot_state()
         tcp_trace.append(robot.tcp.tolist())
-        progress_trace.append(float(info["progress"][0]))
-        success = bool(info["success"][0])
-        unstable = "unstable" in info and bool(info["unstable"][0])
+        progress_trace.append(step.progress)
+        success, unstable = step.success, step.unstable
         if success or unstable or bool(truncated) or bool(terminated):
             policy.stop(robot)
             break

@@ -316,3 +316,28 @@ def test_the_rerun_recording_is_written_per_seed_for_a_plan_of_any_shape(tmp_pat
     files = sorted(p.name for p in tmp_path.iterdir())
     assert files == ["3.rrd", "4.rrd"]
     assert all((tmp_path / f).read_bytes()[:4] == b"RRF2" for f in files)
+
+
+def test_a_task_that_breaks_the_boundary_is_a_clear_error() -> None:
+    """A plugin task without a member the loop calls, or whose step info lacks ``progress``,
+    fails with a ContractError naming it, not an AttributeError or KeyError from the loop."""
+    from harness.contract import ContractError
+
+    class NoRobot(_ScriptedTask):
+        def __getattribute__(self, name: str) -> Any:
+            if name == "robot_state":
+                raise AttributeError(name)
+            return super().__getattribute__(name)
+
+    with pytest.raises(ContractError, match="task NoRobot lacks robot_state of the Task protocol"):
+        run_episode(NoRobot(), OracleEstimator(), _Recorder(), 1, CONFIG)  # type: ignore[arg-type]
+
+    class NoProgress(_ScriptedTask):
+        def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+            out = super().step(action)
+            info = dict(out[4])
+            info.pop("progress")
+            return (*out[:4], info)
+
+    with pytest.raises(ContractError, match="the task's info lacks progress"):
+        run_episode(NoProgress(), OracleEstimator(), _Recorder(), 1, CONFIG)  # type: ignore[arg-type]

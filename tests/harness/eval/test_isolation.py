@@ -378,6 +378,11 @@ class _FakeTask:
     def observe(self, cap: Any, n_points: int) -> Observation:
         return self.obs
 
+    def robot_state(self) -> Any:
+        from harness.contract import RobotState
+
+        return RobotState(np.zeros(9), np.zeros(3), np.eye(4))
+
     def evaluate(self) -> dict[str, Any]:
         return {"success": np.array([False]), "progress": np.array([0.0])}
 
