@@ -149,10 +149,12 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from harness.analysis.sweep import run_sweep
     from harness.eval.config import RunError
+    from harness.eval.factory import category_tasks
 
-    if args.asset is not None and len(args.task) != 1:
+    tasks = args.task or category_tasks()
+    if args.asset is not None and len(tasks) != 1:
         raise RunError("--asset holds objects of one category: give the one --task that opens them")
-    for task in args.task:
+    for task in tasks:
         run_sweep(
             task,
             Path(args.out),
@@ -311,7 +313,7 @@ def _add_core_commands(sub: argparse._SubParsersAction) -> None:
         "--episodes each per task (about 2 minutes a task at 20 episodes on one core); resumable.",
     )
     p.add_argument(
-        "--task", nargs="+", default=["OpenDrawer-v2", "OpenLaptop-v2"], help="tasks to sweep (default both)"
+        "--task", nargs="+", default=None, help="tasks to sweep (default: the task of every registered category)"
     )
     p.add_argument("--episodes", type=int, default=20, help="episodes per grid point (default 20)")
     p.add_argument("--seed", type=int, default=0, help="run seed, the same episodes at every point (default 0)")

@@ -39,6 +39,7 @@ def _save(fig: Any, path: Path) -> str:
 
 
 def _success_plot(runs: list[Run], out: Path) -> str:
+    tasks = list(dict.fromkeys(r.summary.task for r in runs))
     fig, ax = plt.subplots(figsize=(max(6, 0.9 * len(runs)), 4))
     rates = [r.summary.success_rate for r in runs]
     lo = [max(0.0, r.summary.success_rate - r.summary.success_ci95[0]) for r in runs]
@@ -48,7 +49,7 @@ def _success_plot(runs: list[Run], out: Path) -> str:
         rates,
         yerr=[lo, hi],
         capsize=4,
-        color=["C0" if "Drawer" in r.summary.task else "C1" for r in runs],
+        color=[f"C{tasks.index(r.summary.task) % 10}" for r in runs],  # one colour per task
     )
     ax.set_xticks(
         range(len(runs)), [f"{r.summary.task}\n{run_label(r)}" for r in runs], rotation=60, ha="right", fontsize=7

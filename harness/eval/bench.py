@@ -173,7 +173,9 @@ def workers_speedup(
 
 
 def _cmd_startup(args: argparse.Namespace) -> int:
-    r = startup(args.task, args.estimator, args.workers, args.repeats, args.warm_episodes)
+    from harness.eval.factory import category_tasks
+
+    r = startup(args.task or category_tasks()[0], args.estimator, args.workers, args.repeats, args.warm_episodes)
     runs = ", ".join(f"{s:.2f}" for s in r["one_episode_runs_s"])
     print(
         f"{r['task']} {r['estimator']} ({r['workers']} worker(s)): one-episode run {r['one_episode_run_s']:.2f} s "
@@ -192,7 +194,9 @@ def _write(path: str | None, result: dict[str, Any]) -> None:
 
 def _cmd_workers(args: argparse.Namespace) -> int:
     counts = tuple(int(w) for w in args.workers)
-    r = workers_speedup(args.task, args.estimator, args.episodes, counts, tuple(args.backend))
+    from harness.eval.factory import category_tasks
+
+    r = workers_speedup(args.task or category_tasks()[0], args.estimator, args.episodes, counts, tuple(args.backend))
     print(f"{r['task']} {r['estimator']}, {r['episodes']} episodes")
     print(
         f"{'backend':<8} {'workers':>7} {'wall s':>8} {'speed-up':>8} {'excl. s':>8} {'speed-up':>8} {'episode s':>9}  records"
@@ -212,7 +216,7 @@ def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "bench-startup", help="wall time of a one-episode eval against a warm episode (fresh processes)"
     )
-    p.add_argument("--task", default="OpenDrawer-v2")
+    p.add_argument("--task", default=None, help="default: the first registered category's task")
     p.add_argument("--estimator", default="oracle")
     p.add_argument("--workers", type=int, default=1, help="as eval's (default 1, eval's default)")
     p.add_argument("--repeats", type=int, default=3, help="one-episode runs (median)")
@@ -222,7 +226,7 @@ def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "bench-workers", help="speed-up of eval with more workers, start-up included and excluded; records compared"
     )
-    p.add_argument("--task", default="OpenDrawer-v2")
+    p.add_argument("--task", default=None, help="default: the first registered category's task")
     p.add_argument("--estimator", default="oracle")
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--workers", nargs="+", default=["1", "2"], help="worker counts (speed-ups against the first)")

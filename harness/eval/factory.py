@@ -9,7 +9,7 @@ from typing import Any
 
 from harness.contract.estimator import Estimator
 from harness.contract.policy import Policy
-from harness.contract.registry import ESTIMATORS, POLICIES, TASKS, RegistryError, check_options, parse_spec
+from harness.contract.registry import CATEGORIES, ESTIMATORS, POLICIES, TASKS, RegistryError, check_options, parse_spec
 from harness.contract.remote import class_path, class_provenance, import_class, resolved_options
 from harness.estimators.oracle import NoisyOracleEstimator, OracleEstimator
 from harness.eval.config import EvalConfig
@@ -118,6 +118,12 @@ def estimator_provenance(estimator: Estimator) -> dict[str, Any]:
     if isinstance(estimator, IsolatedEstimator):
         return dict(estimator.provenance)
     return class_provenance(type(estimator))
+
+
+def category_tasks() -> list[str]:
+    """The task of every registered category, in the categories' name order: what a command
+    that covers "every task" runs by default (the built-in ones and a plugin's alike)."""
+    return [CATEGORIES.get(name).task_id for name in CATEGORIES.names()]
 
 
 def task_class(task: str) -> Any:

@@ -32,6 +32,7 @@ from typing import Any
 
 from harness.contract.estimator import Estimator
 from harness.contract.policy import Policy
+from harness.contract.registry import POLICIES, TASKS
 from harness.eval.config import EvalConfig
 from harness.eval.records import EpisodeRecord
 from harness.eval.scheduling import Event, Slot, schedule
@@ -48,8 +49,21 @@ episode's policy time 0.136 s against 0.068 s serial, with the default pools). R
 ``OMP_NUM_THREADS`` to an actor's CPUs itself."""
 
 
-PRELOAD = ("harness.eval.episode", "harness.eval.factory", "tasks.base", "tasks.envs", "policies.grasp_pull")
-"""The modules the worker server imports once for every worker (see the module doc)."""
+PRELOAD = ("harness.eval.episode", "harness.eval.factory")
+"""The harness modules the worker server imports once for every worker (see the module doc);
+:func:`preload_modules` adds those of the registered tasks and policies."""
+
+
+def preload_modules() -> list[str]:
+    """:data:`PRELOAD` and the module of every registered task and policy, read from the
+    registries without importing them (a module that fails to import is skipped by the server)."""
+    modules = list(PRELOAD)
+    for registry in (TASKS, POLICIES):
+        for name in registry.names():
+            target = registry.target(name)
+            modules.append(target.partition(":")[0] if isinstance(target, str) else target.__module__)
+    return list(dict.fromkeys(modules))
+
 
 _server_pools: dict[str, str | None] | None = None
 
@@ -58,7 +72,7 @@ def worker_context() -> Any:
     """The multiprocessing context the workers start from, with its worker server running.
 
     The server starts with :data:`THREAD_VARS` at one thread where unset (:func:`one_thread_pools`)
-    and imports :data:`PRELOAD`; it serves every later run of this process, and restarts when
+    and imports :func:`preload_modules`; it serves every later run of this process, and restarts when
     those variables change (the pools it imported were sized by them). Every worker then takes
     the driver's whole environment and ``sys.path`` as they are when the worker starts, as a
     spawned process would (:func:`_start_worker`). Where fork servers do not exist, workers are
@@ -73,7 +87,7 @@ def worker_context() -> Any:
         pools = {k: os.environ.get(k) for k in THREAD_VARS}
         if _server_pools is not None and pools != _server_pools and hasattr(server, "_stop"):
             server._stop()  # the next start reads the new sizes
-        ctx.set_forkserver_preload(list(PRELOAD))
+        ctx.set_forkserver_preload(preload_modules())
         server.ensure_running()
         _server_pools = pools
     return ctx

@@ -13,7 +13,7 @@ import pytest
 
 from harness.eval.config import EvalConfig, RunError
 from harness.eval.records import EpisodeRecord
-from harness.eval.workers import PRELOAD, THREAD_VARS, run_parallel, worker_context
+from harness.eval.workers import THREAD_VARS, preload_modules, run_parallel, worker_context
 
 pytestmark = pytest.mark.unit
 
@@ -101,4 +101,6 @@ def test_workers_fork_from_the_server_and_see_the_drivers_environment(monkeypatc
     (record,) = run_parallel(CONFIG, [1], workers=1, episode_timeout=60.0, worker_main=_reports_what_it_started_with)
     server = multiprocessing.forkserver._forkserver._forkserver_pid
     assert record.error == f"parent={server},preloaded=True,var=set after the server started,path=True"
-    assert server != os.getpid() and all(m in PRELOAD for m in ("tasks.base", "policies.grasp_pull"))
+    assert server != os.getpid() and all(
+        m in preload_modules() for m in ("tasks.open_drawer", "tasks.open_laptop", "policies.grasp_pull")
+    )
