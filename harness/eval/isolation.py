@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from harness.contract.errors import ContractError
+from harness.contract.registry import CATEGORIES
 from harness.contract.estimator import Estimator, EstimatorError
 from harness.contract.remote import PROTOCOL, Channel, ProtocolError, observation_message
 from harness.contract.types import ArticulationEstimate, Goal, Observation
@@ -266,8 +267,9 @@ def bench_overhead(estimates: int = 200, python: str | None = None) -> dict[str,
     rng = np.random.default_rng(0)
     depth = rng.uniform(0.5, 2.0, (240, 320)).astype(np.float32)
     intrinsics = np.array([[300.0, 0.0, 160.0], [0.0, 300.0, 120.0], [0.0, 0.0, 1.0]])
+    category = CATEGORIES.get(CATEGORIES.names()[0])  # any registered one: the dummy boxes its parts
     obs = Observation(
-        depth, depth > 1.0, intrinsics, np.eye(4), "drawer", Goal("drawer_0", 0.1),
+        depth, depth > 1.0, intrinsics, np.eye(4), category.name, Goal(category.parts[-1], 0.1),
         rng.uniform(-0.3, 0.3, (1024, 3)).astype(np.float32),
     )  # fmt: skip
 
