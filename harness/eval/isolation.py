@@ -23,8 +23,8 @@ from typing import Any
 import numpy as np
 
 from harness.contract.errors import ContractError
-from harness.contract.registry import CATEGORIES
 from harness.contract.estimator import Estimator, EstimatorError
+from harness.contract.registry import CATEGORIES
 from harness.contract.remote import PROTOCOL, Channel, ProtocolError, observation_message
 from harness.contract.types import ArticulationEstimate, Goal, Observation
 
