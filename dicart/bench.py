@@ -36,9 +36,7 @@ def run(
     """
     if repeats < 1:
         raise ConfigError(f"repeats must be >= 1, got {repeats}")
-    from harness.eval.config import EvalConfig, episode_seeds
-    from harness.eval.episode import run_episode
-    from harness.eval.factory import make_policy, make_task_env
+    from harness.eval import EvalConfig, episode_seeds, make_policy, make_task_env, run_episode
 
     spec = f"dicart:steps={steps},hypotheses={hypotheses}" + (f",checkpoint={checkpoint}" if checkpoint else "")
     config = EvalConfig(CATEGORIES.get(category).task_id, spec, episodes=max(episodes, 1))

@@ -126,7 +126,7 @@ def _cmd_fit_mean_pose(args: argparse.Namespace) -> int:
 
 def _cmd_accuracy(args: argparse.Namespace) -> int:
     from dicart.paper import compare_to_paper, target_rows, to_markdown
-    from harness.eval.rundir import load_run
+    from harness.eval import load_run
 
     out: list[dict[str, Any]] = []
     for d in args.runs:

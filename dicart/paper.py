@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from harness.contract import CATEGORIES
-from harness.eval.records import MetricSummary, Run, RunSummary
+from harness.eval import MetricSummary, Run, RunSummary
 
 Paper = dict[str, list[float] | tuple[float, float]]
 """Per error kind, the means per part or joint in the category's order, or (lo, hi): the range

@@ -101,8 +101,7 @@ def run(
         ``{"category", "split", "observations", "traces": {"<variant>/steps-<n>": {"t": [...],
         "<quantity>": [mean per step, ...], "final": {...}}}}``.
     """
-    from harness.eval.config import EvalConfig, episode_seeds
-    from harness.eval.factory import make_task_env
+    from harness.eval import EvalConfig, episode_seeds, make_task_env
 
     config = EvalConfig(CATEGORIES.get(category).task_id, "oracle", episodes=observations, split=split)
     env = make_task_env(config)

@@ -16,82 +16,8 @@ from pathlib import Path
 from typing import Any
 
 from harness.contract.errors import ApeloopError
-from harness.contract.registry import COMMANDS, TASKS
-
-
-def _cmd_eval(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
-    from harness.eval.config import PRESETS, EvalConfig, RunError, parse_shard
-    from harness.eval.records import EpisodeRecord
-    from harness.eval.runner import run_eval
-    from harness.eval.tracking import RunTracker, parse_report_to
-
-    report_to = parse_report_to(args.report_to)  # an unknown tracker fails here, before anything runs
-    if args.preset not in PRESETS:
-        raise RunError(f"unknown preset {args.preset!r}; choose one of {sorted(PRESETS)}")
-    preset = PRESETS[args.preset]
-    episodes = args.episodes if args.episodes is not None else preset["episodes"]
-    seed = args.seed if args.seed is not None else preset["seed"]
-    shard = parse_shard(args.shard) if args.shard is not None else None
-    config = EvalConfig(
-        args.task,
-        args.estimator,
-        episodes,
-        seed,
-        args.split,
-        args.depth_noise,
-        asset=args.asset,
-        policy=args.policy,
-        episode_timeout=args.episode_timeout,
-        estimator_timeout=args.estimator_timeout,
-        estimator_python=args.estimator_python,
-        viewpoint=args.viewpoint,
-        shard=shard,
-    )
-    desc = f"{args.task} {args.estimator}" + (f" shard {shard}" if shard else "")
-    bar: Any = None  # shown from the first episode on: a run refused by its checks prints one line
-    wins = 0
-
-    def note(line: str) -> None:
-        print(f"apeloop eval: note: {line}", file=sys.stderr)
-
-    def warn(line: str) -> None:
-        print(f"apeloop eval: warning: {line}", file=sys.stderr)
-
-    tracker = RunTracker(report_to, Path(args.out), config, args.report_project, warn, note)
-
-    def on_episode(record: EpisodeRecord, done: int, total: int) -> None:
-        nonlocal wins, bar
-        wins += record.success
-        if bar is None:
-            bar = tqdm(total=total, desc=desc, unit="ep", disable=args.quiet)
-        bar.n = done
-        bar.set_postfix(success=f"{wins}/{done}", last=record.failure or "ok", refresh=False)
-        bar.refresh()
-        tracker.episode(record)  # mirrors the record just appended; never raises
-
-    with tracker:  # a run that raises closes the trackers as stopped
-        summary = run_eval(
-            config,
-            Path(args.out),
-            on_episode,
-            workers=args.workers,
-            rerun=args.rerun,
-            on_note=note,
-            retry=[c.strip() for c in args.retry.split(",") if c.strip()] if args.retry else (),
-            backend=args.backend,
-            address=args.address,
-        )
-        if bar is not None:
-            bar.close()
-        tracker.finish()
-    lo, hi = summary.success_ci95
-    print(
-        f"{desc}: success {summary.successes}/{summary.episodes}"
-        f" = {summary.success_rate:.3f} (95% CI {lo:.3f}-{hi:.3f}); failures {dict(summary.failures)}; wrote {args.out}"
-    )
-    return 0
+from harness.contract.registry import COMMANDS
+from harness.eval_command import add_eval
 
 
 def _cmd_merge(args: argparse.Namespace) -> int:
@@ -147,9 +73,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from harness.analysis.sweep import run_sweep
     from harness.eval.config import RunError
     from harness.eval.factory import category_tasks
+    from harness.eval.sweep import run_sweep
 
     tasks = args.task or category_tasks()
     if args.asset is not None and len(tasks) != 1:
@@ -214,80 +140,12 @@ def _cmd_bench_isolation(args: argparse.Namespace) -> int:
 
 
 def _add_core_commands(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("eval", help="closed-loop evaluation of an estimator on a task")
-    p.add_argument("--task", required=True, help=f"a registered task: {', '.join(TASKS.names())}")
-    p.add_argument(
-        "--estimator", required=True, help="spec NAME[:key=value,...], e.g. oracle, noisy-oracle:trans_m=0.05"
-    )
-    p.add_argument("--policy", default="grasp-pull", help="policy spec NAME[:key=value,...] (default grasp-pull)")
-    p.add_argument(
-        "--preset", default="full", help="episode count and seed: full (100 episodes, seed 0) or ci (6, seed 0)"
-    )
-    p.add_argument("--episodes", type=int, default=None, help="overrides the preset")
-    p.add_argument("--seed", type=int, default=None, help="overrides the preset")
-    p.add_argument(
-        "--split", default="test", help="procedural instances: train, val, test, or a family's (varied/test: drawers)"
-    )
-    p.add_argument("--depth-noise", default="none", help="sensor model of the depth camera: none or realistic")
-    p.add_argument(
-        "--viewpoint",
-        default="rig",
-        help="camera: rig (fixed to the robot's table, default) or wide (around the object, for estimator benchmarks)",
-    )
-    p.add_argument(
-        "--asset",
-        default=None,
-        help="evaluate on your own URDF directory (PartNet-Mobility layout + apeloop.json), or on a directory of "
-        "them (each episode draws one object from its seed; the report breaks results down per object)",
-    )
-    p.add_argument("--out", required=True, help="the run's directory (created; rerun to resume)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--workers", type=int, default=1, help="worker processes, each watched per episode (0: in-process)")
-    p.add_argument(
-        "--backend",
-        default="mp",
-        help="where the workers run: mp (processes on this machine, default) or ray (Ray actors; needs apeloop[ray])",
-    )
-    p.add_argument(
-        "--address",
-        default=None,
-        help="with --backend ray: the Ray cluster to join, HEAD:6379 (default: a local one of --workers CPUs)",
-    )
-    p.add_argument(
-        "--episode-timeout",
-        type=float,
-        default=120.0,
-        help="watchdog per episode in a worker, seconds (start-up excluded)",
-    )
-    p.add_argument(
-        "--estimator-timeout", type=float, default=60.0, help="limit per estimate, seconds (estimator_timeout beyond)"
-    )
-    p.add_argument(
-        "--estimator-python", default=None, help="run the estimator's process with this Python (your own environment)"
-    )
-    p.add_argument(
-        "--retry",
-        default=None,
-        help="comma-separated failure classes to run again, e.g. worker_timeout,worker_crashed (earlier attempts kept)",
-    )
-    p.add_argument("--rerun", action="store_true", help="write one rerun recording per episode to OUT/rerun/")
-    p.add_argument(
-        "--report-to",
-        action="append",
-        default=None,
-        metavar="TRACKER",
-        help="also mirror the run to wandb and/or tensorboard (comma-separated or repeated; needs apeloop[tracking]);"
-        " a tracker that fails is one warning, never a failed run",
-    )
-    p.add_argument("--report-project", default=None, help="the wandb project (default: $WANDB_PROJECT, else apeloop)")
-    p.add_argument(
-        "--shard",
-        default=None,
-        metavar="I/N",
-        help="run only shard I of N (0 <= I < N): the episodes i with i mod N == I, for a job array; "
-        "join the N shard directories with apeloop merge",
-    )
-    p.set_defaults(func=_cmd_eval)
+    for add in (add_eval, _add_results, _add_sweep, _add_tools):
+        add(sub)
+
+
+def _add_results(sub: argparse._SubParsersAction) -> None:
+    """Commands that read and join runs: ``merge``, ``report``, ``compare``, ``check``."""
     p = sub.add_parser("merge", help="join the shard directories of a run (eval --shard I/N) into one run directory")
     p.add_argument("dirs", nargs="+", metavar="SHARD_DIR")
     p.add_argument("--out", required=True, help="the merged run's directory (new or empty)")
@@ -305,6 +163,18 @@ def _add_core_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("dirs", nargs="+", help="the first run is compared with each of the others")
     p.add_argument("--json", default=None, help="also write the comparison as JSON")
     p.set_defaults(func=_cmd_compare)
+    p = sub.add_parser("check", help="regression gate: exit 1 when success drops or errors grow beyond sampling noise")
+    p.add_argument("dir", help="the run to gate (apeloop eval --out)")
+    p.add_argument("--baseline", required=True, help="the baseline JSON file (written by --write-baseline)")
+    p.add_argument(
+        "--rel-tol", type=float, default=0.10, help="allowed growth of a median target error (default 0.10, +10 %%)"
+    )
+    p.add_argument("--write-baseline", action="store_true", help="write DIR's results as the baseline instead")
+    p.set_defaults(func=_cmd_check)
+
+
+def _add_sweep(sub: argparse._SubParsersAction) -> None:
+    """``sweep``: the tolerance curves."""
     p = sub.add_parser(
         "sweep",
         help="tolerance curves: the noisy oracle over a grid of injected errors",
@@ -325,14 +195,10 @@ def _add_core_commands(sub: argparse._SubParsersAction) -> None:
         help="output directory: DIR/<task>/<kind>_<level>/ and DIR/sweep.json (default runs/sweep)",
     )
     p.set_defaults(func=_cmd_sweep)
-    p = sub.add_parser("check", help="regression gate: exit 1 when success drops or errors grow beyond sampling noise")
-    p.add_argument("dir", help="the run to gate (apeloop eval --out)")
-    p.add_argument("--baseline", required=True, help="the baseline JSON file (written by --write-baseline)")
-    p.add_argument(
-        "--rel-tol", type=float, default=0.10, help="allowed growth of a median target error (default 0.10, +10 %%)"
-    )
-    p.add_argument("--write-baseline", action="store_true", help="write DIR's results as the baseline instead")
-    p.set_defaults(func=_cmd_check)
+
+
+def _add_tools(sub: argparse._SubParsersAction) -> None:
+    """``list`` and ``bench-isolation``."""
     p = sub.add_parser("list", help="what is registered: tasks, policies, estimators, categories or commands")
     p.add_argument("kind", choices=["tasks", "policies", "estimators", "categories", "commands"])
     p.set_defaults(func=_cmd_list)

@@ -124,3 +124,27 @@ def test_no_module_imports_itself_through_a_cycle() -> None:
 def test_no_file_is_over_400_lines() -> None:
     long = {str(p.relative_to(ROOT)): n for p in _sources().values() if (n := len(p.read_text().splitlines())) > 400}
     assert not long, long
+
+
+def test_analysis_reads_results_and_runs_nothing() -> None:
+    """The analysis layer (report, compare, gate, the tolerance curves' reading) reads what runs
+    wrote: from the orchestration layer only the configuration, the record types and the run
+    directory's reader; running evaluations (the sweep's points) is orchestration's."""
+    readers = ("harness.eval.config", "harness.eval.records", "harness.eval.rundir", "harness.eval.jsonfiles")
+    for name, targets in _project_edges().items():
+        if name.startswith("harness.analysis"):
+            bad = sorted(t for t in targets if t.startswith("harness.eval") and t not in readers)
+            assert not bad, f"{name} imports {bad}"
+
+
+def test_dicart_uses_the_contract_the_metrics_and_the_public_eval_api() -> None:
+    """DICArt is an estimator package beside the harness: the contract, the metrics, the
+    mean-pose fit it feeds, and ``harness.eval``'s public names (running episodes, reading runs),
+    never the orchestration's own modules."""
+    allowed = ("harness.contract", "harness.metrics", "harness.estimators.mean_pose")
+    for name, targets in _project_edges().items():
+        if name.split(".")[0] == "dicart":
+            bad = sorted(
+                t for t in targets if t.startswith("harness") and t != "harness.eval" and not t.startswith(allowed)
+            )
+            assert not bad, f"{name} imports {bad}"

@@ -183,6 +183,21 @@ def write_report(run_dirs: list[Path], out: Path, sweep_dirs: list[Path] | None 
         "",
         *[f"- note: {line}" for r in runs for line in r.notes],
         *([""] if any(r.notes for r in runs) else []),
+        *_success_section(runs, out),
+        *objects_markdown(runs),
+        *against_oracle_markdown(runs),
+        *_errors_section(runs, out),
+        *_outcomes_section(runs, out),
+        *(_tolerance_section(sweeps, runs, out) if sweeps else []),
+        *_paired_section(runs),
+    ]
+    path = out / "report.md"
+    path.write_text("\n".join(md) + "\n")
+    return path
+
+
+def _success_section(runs: list[Run], out: Path) -> list[str]:
+    md = [
         "## Success",
         "",
         "| task | objects | estimator | episodes | success | 95 % CI | estimator failures | all parts 5°/5 cm | median estimate s | median episode s |",
@@ -194,16 +209,13 @@ def write_report(run_dirs: list[Path], out: Path, sweep_dirs: list[Path] | None 
             f"| {s.task} | {scene_of(r)} | {run_label(r)} | {s.episodes} | {s.success_rate:.3f} | {s.success_ci95[0]:.3f}-{s.success_ci95[1]:.3f} | "
             f"{s.estimator_failures} | {s.all_parts_5deg_5cm:.2f} | {s.timing['estimate_s']:.4f} | {s.timing['episode_s']:.3f} |"
         )
-    md += [
-        "",
-        f"![success]({_success_plot(runs, out)})",
-        "",
-        *objects_markdown(runs),
-        *against_oracle_markdown(runs),
+    return [*md, "", f"![success]({_success_plot(runs, out)})", ""]
+
+
+def _errors_section(runs: list[Run], out: Path) -> list[str]:
+    md = [
         "## Errors per part and joint",
         "",
-    ]
-    md += [
         "| task | estimator | part | rotation median (deg) | translation median (m) | failed |",
         "|---|---|---|---|---|---|",
     ]
@@ -231,8 +243,12 @@ def write_report(run_dirs: list[Path], out: Path, sweep_dirs: list[Path] | None 
         "Each dot is an episode: how far off the estimate of the target part was, and whether the part opened.",
         "",
     ]
-    md += [f"![success vs error]({n})" for n in _success_vs_error(runs, out)]
-    md += [
+    return md + [f"![success vs error]({n})" for n in _success_vs_error(runs, out)]
+
+
+def _outcomes_section(runs: list[Run], out: Path) -> list[str]:
+    """Failure classes, success by the target's visibility, and timings."""
+    md = [
         "",
         "## Failure classes",
         "",
@@ -262,26 +278,32 @@ def write_report(run_dirs: list[Path], out: Path, sweep_dirs: list[Path] | None 
         "| task | estimator | estimate | policy | simulation | episode |",
         "|---|---|---|---|---|---|",
     ]
-    md += [
+    return md + [
         f"| {r.summary.task} | {run_label(r)} | "
         + " | ".join(f"{r.summary.timing[k]:.4f}" for k in ("estimate_s", "policy_s", "sim_s", "episode_s"))
         + " |"
         for r in runs
     ]
-    if sweeps:
-        names, lines = _tolerance(sweeps, runs, out)
-        md += [
-            "",
-            "## Tolerance curves",
-            "",
-            "Success of the noisy oracle against injected error; stars are the runs' measured median target errors.",
-            "",
-        ]
-        md += (
-            [f"![tolerance]({n})" for n in names]
-            + ["", "Predicted (from the curves) against measured success:", ""]
-            + lines
-        )
+
+
+def _tolerance_section(sweeps: dict[str, Any], runs: list[Run], out: Path) -> list[str]:
+    names, lines = _tolerance(sweeps, runs, out)
+    return [
+        "",
+        "## Tolerance curves",
+        "",
+        "Success of the noisy oracle against injected error; stars are the runs' measured median target errors.",
+        "",
+        *[f"![tolerance]({n})" for n in names],
+        "",
+        "Predicted (from the curves) against measured success:",
+        "",
+        *lines,
+    ]
+
+
+def _paired_section(runs: list[Run]) -> list[str]:
+    md: list[str] = []
     for task, scene in sorted({(r.summary.task, scene_of(r)) for r in runs}):
         sub = [r for r in runs if r.summary.task == task and scene_of(r) == scene]
         if len(sub) >= 2:
@@ -290,6 +312,4 @@ def write_report(run_dirs: list[Path], out: Path, sweep_dirs: list[Path] | None 
                 md.append(to_markdown(compare_runs(sub)).split("\n", 2)[2])
             except CompareError as exc:
                 md.append(f"Not paired: {exc}")
-    path = out / "report.md"
-    path.write_text("\n".join(md) + "\n")
-    return path
+    return md

@@ -6,11 +6,11 @@ from pathlib import Path
 import pytest
 
 from harness.analysis.compare import compare_runs
-from harness.analysis.sweep import run_sweep
 from harness.cli import main
 from harness.eval.config import EvalConfig
 from harness.eval.rundir import load_run
 from harness.eval.runner import run_eval
+from harness.eval.sweep import run_sweep
 from harness.metrics.stats import mcnemar_exact
 
 pytestmark = pytest.mark.sim
