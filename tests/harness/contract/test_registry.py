@@ -334,3 +334,31 @@ def test_keyword_options_are_checked_against_the_dataclass_a_class_names() -> No
             pass
 
     assert check_options("policy", "free", Free, {"x": 1}) == {"x": 1}  # nothing to check against
+
+
+class _Typed:
+    def __init__(self, flag: bool = False, n: int = 1, path: None | str = None) -> None:
+        pass
+
+
+def test_option_types_are_exact_and_messages_say_what_was_wanted() -> None:
+    """A flag takes true or false and a count takes an integer, never each other (True is an int
+    to Python); ``None | str`` asks for text as ``str | None`` does; a wrong type's message names
+    the option and, only where the value holds a colon, hints at commas."""
+    from harness.contract.registry import check_options
+
+    assert check_options("estimator", "t", _Typed, {"flag": True, "n": 3, "path": 7}) == {
+        "flag": True,
+        "n": 3,
+        "path": "7",
+    }
+    with pytest.raises(RegistryError, match=r"^estimator 't': option 'n' must be an integer, got True$"):
+        check_options("estimator", "t", _Typed, {"n": True})
+    with pytest.raises(RegistryError, match=r"^estimator 't': option 'flag' must be true or false, got 1$"):
+        check_options("estimator", "t", _Typed, {"flag": 1})
+    with pytest.raises(
+        RegistryError,
+        match=r"^estimator 't': option 'n' must be an integer, got '2:x' "
+        r"\(options are separated by commas: NAME:key=value,key=value\)$",
+    ):
+        check_options("estimator", "t", _Typed, {"n": "2:x"})

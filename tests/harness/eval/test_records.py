@@ -425,3 +425,31 @@ def test_a_record_from_before_front_errors_gets_them_from_its_own_estimate_and_g
     assert all(e.front_error_m == pytest.approx(0.03) for e in back.errors.parts.values())
     assert back.errors.parts == new.errors.parts  # the other errors are the file's own
     assert back.target_error("front_error_m") == pytest.approx(0.03)
+
+
+def test_filling_front_errors_keeps_what_a_record_measured_and_its_joint_errors() -> None:
+    """Only a part without a front error gets one from the record's estimate and ground truth: a
+    part that has one keeps it (even where a recomputation would differ), the joints' errors are
+    the file's, and a record without ground truth is left as it is."""
+    gt = _gt()
+    est = ArticulationEstimate(
+        gt.category,
+        tuple(dataclasses.replace(p, pose=p.pose @ make_pose(None, [0.03, 0.0, 0.0])) for p in gt.parts),
+        gt.joints,
+    )
+    errors = articulation_errors(est, gt)
+    record = EpisodeRecord(0, True, None, None, {"episode_s": 1.0}, target_part=gt.parts[-1].name,
+                           ground_truth=gt, estimate=est, errors=errors)  # fmt: skip
+    d = json.loads(json.dumps(record.to_dict()))
+    first, *rest = d["errors"]["parts"]
+    d["errors"]["parts"][first]["front_error_m"] = 0.5  # as measured then, whatever it is now
+    for name in rest:
+        del d["errors"]["parts"][name]["front_error_m"]
+    back = EpisodeRecord.from_dict(d)
+    assert back.errors is not None
+    assert back.errors.parts[first].front_error_m == 0.5
+    assert all(back.errors.parts[n].front_error_m == pytest.approx(0.03) for n in rest)
+    assert back.errors.joints == errors.joints and back.errors.joints
+    del d["ground_truth"]  # nothing to measure against: the errors stay as written
+    kept = EpisodeRecord.from_dict(d)
+    assert kept.errors is not None and all(kept.errors.parts[n].front_error_m is None for n in rest)

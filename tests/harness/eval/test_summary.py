@@ -257,3 +257,19 @@ def test_a_mixed_collection_scores_each_episode_on_its_own_parts() -> None:
     s = summarize_run([*orders[0], crashed], CONFIG, {})
     assert [s.per_part[p]["rotation_error_deg"].failed for p in s.per_part] == [1, 1, 1, 1]
     assert s.all_parts_5deg_5cm == pytest.approx(3 / 4)
+
+
+def test_the_front_error_is_pooled_over_the_records_that_measured_it() -> None:
+    """A record written before front errors existed (None) is neither measured nor failed, and the
+    records after it still count: the pooled ``front_error_m`` and the part's come from the
+    others."""
+    old = _rec(0, True, None, _errors({"body": (0.0, 0.0), "drawer_0": (1.0, 0.02), "lid": (1.0, 0.01)}, {}))
+    new = [
+        _rec(s, True, None, _errors({"body": (0.0, 0.0, 0.0), "drawer_0": (1.0, 0.02, f), "lid": (1.0, 0.01, f)}, {}))
+        for s, f in ((1, 0.004), (2, 0.006))
+    ]
+    summary = summarize_run([old, *new], CONFIG, {})
+    front = summary.metrics["front_error_m"]
+    assert (front.n, front.failed) == (6, 0) and front.median == pytest.approx(0.004)
+    assert summary.per_part["drawer_0"]["front_error_m"].n == 2
+    assert summary.per_part["drawer_0"]["front_error_m"].mean == pytest.approx(0.005)
