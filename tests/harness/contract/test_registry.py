@@ -337,7 +337,7 @@ def test_keyword_options_are_checked_against_the_dataclass_a_class_names() -> No
 
 
 class _Typed:
-    def __init__(self, flag: bool = False, n: int = 1, path: None | str = None) -> None:
+    def __init__(self, flag: bool = False, n: int = 1, path: str | None = None) -> None:
         pass
 
 
