@@ -66,3 +66,19 @@ def test_the_varied_family_is_seeded_apart_and_its_errors_name_the_splits() -> N
         make_instance("drawer", "odd/test", 0)
     with pytest.raises(SplitError, match=r"unknown split 'varied/dev'; choose one of .*'varied/test'"):
         split_size("drawer", "varied/dev")
+
+
+def test_a_family_instance_is_a_pure_function_and_a_bad_index_or_category_is_named() -> None:
+    """``make_instance`` of the varied family draws the same cabinet every time (its generator is
+    seeded by category, split and index), and the errors say the valid range and categories."""
+    import pickle
+
+    from tasks.assets.splits import instance_seed
+
+    first, again = (pickle.dumps(make_instance("drawer", "varied/test", 3)) for _ in range(2))
+    assert first == again and first != pickle.dumps(make_instance("drawer", "varied/test", 4))
+    n = split_size("drawer", "test")
+    with pytest.raises(SplitError, match=rf"^instance index {n} outside split 'test' \(0\.\.{n - 1}\)$"):
+        instance_seed("drawer", "test", n)
+    with pytest.raises(SplitError, match=r"^unknown category 'door'; choose one of \['drawer', 'laptop'\]$"):
+        instance_seed("door", "test", 0)

@@ -5,7 +5,7 @@ cannot be built is refused with a message naming the spec."""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import pytest
 
@@ -51,7 +51,7 @@ def test_the_task_environment_gets_the_runs_settings_and_the_policys_controller(
 
 
 class _Checked:
-    calls: list[tuple[str, Any]] = []
+    calls: ClassVar[list[tuple[str, Any]]] = []
 
     @classmethod
     def check_inputs(cls, split: str, depth_noise: str) -> None:
@@ -119,7 +119,7 @@ def test_a_constructor_that_rejects_its_options_is_named_with_them() -> None:
 class _Isolated:
     """Stands in for IsolatedEstimator: records how it was asked to start."""
 
-    made: list[dict[str, Any]] = []
+    made: ClassVar[list[dict[str, Any]]] = []
     raises: Exception | None = None
 
     def __init__(self, path: str, options: dict[str, Any], **kwargs: Any) -> None:

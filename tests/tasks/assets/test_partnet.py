@@ -308,6 +308,10 @@ def test_scale_ranges_are_real_sizes_cut_to_the_robots_reach() -> None:
     (s_lo, s_hi), note = scale_range("drawer", 1.2, 1.1)  # a tall cabinet's top drawer near its top
     assert s_lo == pytest.approx(lo / 1.2) and s_hi == pytest.approx(DRAWER_REACH / 1.1) and "Panda's reach" in note
     assert s_lo < s_hi < hi / 1.2
+    # a small model (raw 0.5 m) is scaled up: the reach cuts hi / raw = 1.8 to 0.6 / 0.5
+    (s_lo, s_hi), note = scale_range("drawer", 0.5, 0.5)
+    assert (s_lo, s_hi) == pytest.approx((lo / 0.5, DRAWER_REACH / 0.5)) and "Panda's reach" in note
+    assert scale_range("drawer", 0.5, 0.2) == ((lo / 0.5, hi / 0.5), "")  # within reach: not cut
 
 
 PANDA_REACH_M = 0.66

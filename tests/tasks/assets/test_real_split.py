@@ -83,3 +83,52 @@ def test_the_command_prints_each_half(tmp_path: Path, capsys: pytest.CaptureFixt
         f"{tmp_path / 's'}/real-val/laptop: 1 objects" in out
         and f"{tmp_path / 's'}/real-train/laptop: 2 objects" in out
     )
+
+
+def test_the_split_records_its_rule_and_takes_the_share_and_category_given(tmp_path: Path) -> None:
+    """``split.json`` names the source, the share and the halves; a share of 0.5 holds out half of
+    four objects where 0.3 holds out one; ``category`` overrides what meta.json says (a collection
+    without meta.json still splits); a share of 0 or 1 is refused."""
+    src = tmp_path / "collection"
+    for i in range(4):
+        write_laptop(src / f"lap{i}")
+    out = tmp_path / "split"
+    result = split_collection(src, out, 0.5)
+    assert len(result["laptop"]["real-val"]) == 2
+    written = json.loads((out / "split.json").read_text())
+    assert written == {"source": str(src.resolve()), "val_share": 0.5, "split": result}
+    for d in src.iterdir():
+        (d / "meta.json").unlink()
+    assert set(split_collection(src, tmp_path / "as-drawers", 0.3, category="drawer")) == {"drawer"}
+    for share in (0.0, 1.0, -0.1):
+        with pytest.raises(TaskError, match=r"val_share must lie in \(0, 1\)"):
+            split_names(["a", "b"], share)
+    with pytest.raises(TaskError, match="no object directories"):
+        split_collection(src / "lap0" / "mobility.urdf", tmp_path / "from-a-file")
+
+
+def test_an_objects_links_leave_out_its_mapping_and_a_rerun_adds_what_is_new(tmp_path: Path) -> None:
+    """Each object's directory links every file of the source object but its ``apeloop.json``
+    (imported anew in the split), a rerun keeps existing links (a dangling one included) and
+    links files added to the source since."""
+    src = tmp_path / "collection"
+    for i in range(2):
+        write_laptop(src / f"lap{i}")
+    for d in src.iterdir():
+        (d / "apeloop.json").write_text("{}")
+        for k in range(8):
+            (d / f"extra{k}.txt").write_text(str(k))
+    out = tmp_path / "split"
+    result = split_collection(src, out)
+    (name,) = result["laptop"]["real-val"]
+    linked = out / "real-val" / "laptop" / name
+    assert not (linked / "apeloop.json").exists()
+    assert sorted(p.name for p in linked.iterdir()) == sorted(
+        p.name for p in (src / name).iterdir() if p.name != "apeloop.json"
+    )
+    (linked / "extra0.txt").unlink()
+    (linked / "extra0.txt").symlink_to(tmp_path / "nowhere")  # a dangling link where one was: kept
+    (src / name / "added.txt").write_text("new")
+    split_collection(src, out)
+    assert (linked / "added.txt").is_symlink()
+    assert (linked / "extra0.txt").is_symlink() and not (linked / "extra0.txt").exists()
