@@ -3,6 +3,7 @@ discordant counts the right way round."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -13,8 +14,11 @@ from harness.analysis.compare import (
     CompareError,
     compare_pair,
     compare_runs,
+    config_of,
     error_success_correlation,
     run_label,
+    scene_id,
+    scene_of,
     to_markdown,
 )
 from harness.eval.config import EvalConfig
@@ -225,4 +229,75 @@ def test_runs_on_other_objects_are_not_paired_and_sensing_differences_are_said()
     md = to_markdown(compare_runs([procedural, noisy]))
     assert (
         "Objects: split test." in md and "- dicart and dicart differ in depth_noise: 'none' against 'realistic'" in md
+    )
+
+
+def test_the_refusal_to_pair_names_each_difference_of_objects_both_ways_round() -> None:
+    """The message names every setting that chose other objects, A's value first, and says the
+    rule; where no setting differs (the objects changed under the same settings) it says only the
+    count."""
+    train = _scene_run("a", {0: "laptop/train/3", 1: "laptop/test/7"}, split="train")
+    real = _scene_run("b", {0: "urdf/10211", 1: "urdf/9960"}, asset="/data/laptops")
+    with pytest.raises(CompareError) as exc:
+        compare_pair(train, real)
+    assert str(exc.value) == (
+        "runs/a and runs/b are not the same episodes: seed 0 shows 'laptop/train/3' in one and 'urdf/10211' in the"
+        " other (2 of 2 shared seeds differ; split 'train' against 'test'; asset none against '/data/laptops');"
+        " runs pair only on the same objects"
+    )
+    with pytest.raises(CompareError) as exc:
+        compare_pair(real, train)
+    assert "(2 of 2 shared seeds differ; split 'test' against 'train'; asset '/data/laptops' against none);" in str(
+        exc.value
+    )
+    before = _scene_run("a", {0: "laptop/test/3", 1: "laptop/test/7"})
+    after = _scene_run("b", {0: "laptop/test/3", 1: "laptop/test/8"})
+    with pytest.raises(CompareError) as exc:
+        compare_pair(before, after)
+    assert str(exc.value) == (
+        "runs/a and runs/b are not the same episodes: seed 1 shows 'laptop/test/7' in one and 'laptop/test/8' in the"
+        " other (1 of 2 shared seeds differ); runs pair only on the same objects"
+    )
+
+
+def _with_config(run: Run, config: dict[str, object]) -> Run:
+    """``run`` as if its summary had recorded ``config`` (a summary written by an older apeloop)."""
+    return dataclasses.replace(run, summary=dataclasses.replace(run.summary, provenance={"config": config}))
+
+
+def test_a_run_label_says_each_setting_off_its_default() -> None:
+    """The label lists the asset directory's name and every setting off its default, in order;
+    a split is said without an asset, and never beside one (the asset gave the objects)."""
+    instances = {0: "laptop/test/3"}
+    assert run_label(_scene_run("dicart", instances, split="train")) == "dicart (split train)"
+    assert run_label(_scene_run("dicart", instances, asset="/data/laptops", depth_noise="realistic", n_points=512)) == (
+        "dicart (asset laptops, depth_noise realistic, n_points 512)"
+    )
+    old = _with_config(_scene_run("dicart", instances), {"asset": "/data/laptops", "split": "train"})
+    assert run_label(old) == "dicart (asset laptops)"
+
+
+def test_the_objects_a_run_shows_are_named() -> None:
+    """In words (:func:`scene_of`) and as the gate compares them (:func:`scene_id`): the split, the
+    test split for a summary that recorded no configuration, or the asset directory."""
+    instances = {0: "laptop/test/3"}
+    train = _scene_run("dicart", instances, split="train")
+    assert scene_of(train) == scene_id(train) == "split train"
+    unrecorded = _run("oracle", {0: (True, 0.01)})
+    assert config_of(unrecorded) == {}
+    assert scene_of(unrecorded) == scene_id(unrecorded) == "split test"
+    assert scene_of(_scene_run("dicart", instances, asset="/data/laptops")) == "asset /data/laptops"
+
+
+def test_the_objects_line_is_a_paragraph_of_its_own() -> None:
+    """A blank line ends the table before the objects are named: a line right below a markdown
+    table would render as one of its rows."""
+    a = _scene_run("dicart", {0: "laptop/test/3", 1: "laptop/test/7"})
+    b = _scene_run("dicart", {0: "laptop/test/3", 1: "laptop/test/7"}, depth_noise="realistic")
+    md = to_markdown(compare_runs([a, b]))
+    assert md.endswith(
+        "| OpenLaptop-v2 | dicart | dicart | 2 | 1.000 | 1.000 | +0.000 | 0 | 0 | 1 | n/a | n/a |\n"
+        "\n"
+        "Objects: split test.\n"
+        "- dicart and dicart differ in depth_noise: 'none' against 'realistic'\n"
     )

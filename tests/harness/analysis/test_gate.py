@@ -374,3 +374,28 @@ def test_the_check_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     bad.write_text("[]")
     assert main(["check", str(d), "--baseline", str(bad)]) == 2
     assert f"{bad}: a baseline is a JSON object" in capsys.readouterr().err
+
+
+def test_the_refusals_of_other_objects_or_sensing_say_what_to_do() -> None:
+    """Each refusal names the baseline's setting and the run's, every changed sensing key among
+    them, and tells the user to write a baseline from a run of this setting."""
+    run = _run([True] * 3)
+    real = dataclasses.replace(
+        run, summary=dataclasses.replace(run.summary, provenance={"config": {"asset": "/x/cabinets"}})
+    )
+    with pytest.raises(GateError) as exc:
+        check(real, Baseline.from_dict(make_baseline(run)))
+    assert str(exc.value) == (
+        "baseline is for other objects (split test), the run shows asset /x/cabinets (asset /x/cabinets); "
+        "write a baseline from a run on these objects"
+    )
+    config = {"depth_noise": "none", "viewpoint": "rig", "n_points": 1024, "policy": "grasp-pull"}
+    clean = dataclasses.replace(run, summary=dataclasses.replace(run.summary, provenance={"config": config}))
+    other = {**config, "depth_noise": "realistic", "n_points": 512}
+    changed = dataclasses.replace(run, summary=dataclasses.replace(run.summary, provenance={"config": other}))
+    with pytest.raises(GateError) as exc:
+        check(changed, Baseline.from_dict(make_baseline(clean)))
+    assert str(exc.value) == (
+        "baseline was written under other sensing (depth_noise 'none' -> 'realistic', n_points 1024 -> 512); "
+        "write a baseline from a run of this setting"
+    )

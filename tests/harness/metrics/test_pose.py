@@ -349,3 +349,27 @@ def test_articulation_errors_round_trip_through_json() -> None:
         back.joints["a"].axis_distance_error_m, float
     )
     assert isinstance(back.joints["a"].state_error, float) and isinstance(back.joints["a"].axis_angle_error_deg, float)
+
+
+def test_the_front_centre_is_computed_in_double_precision_whatever_the_pose_dtype() -> None:
+    """A float32 pose (a network's output) gives the front centre of the same values cast to
+    float64, not one rounded to float32."""
+    from harness.metrics.pose import front_centre
+
+    pose = make_pose(Rotation.from_euler("xyz", [0.31, -0.27, 1.13]).as_matrix(), [0.123456, -0.654321, 1.1111])
+    p32, ext = pose.astype(np.float32), np.array([0.2123, 0.3, 0.1], np.float32)
+    got = front_centre(p32, ext)
+    assert got.dtype == np.float64
+    np.testing.assert_array_equal(got, p32[:3, 3].astype(np.float64) + p32[:3, 0].astype(np.float64) * float(ext[0]))
+
+
+def test_the_front_error_survives_the_json_round_trip() -> None:
+    """A record read back keeps each part's front error (and its absence in an older record)."""
+    e = ArticulationErrors({"drawer_0": PartErrors(1.5, 0.04, 0.0125), "body": PartErrors(0.5, 0.01, 0.0)}, {})
+    back = ArticulationErrors.from_dict(json.loads(json.dumps(e.to_dict())))
+    assert back == e
+    assert back.parts["drawer_0"].front_error_m == 0.0125 and back.parts["body"].front_error_m == 0.0
+    older = {"parts": {"lid": {"rotation_error_deg": 1.0, "translation_error_m": 0.1}}, "joints": {}}
+    assert ArticulationErrors.from_dict(older).parts["lid"].front_error_m is None
+    as_int = {"parts": {"lid": {"rotation_error_deg": 1, "translation_error_m": 0, "front_error_m": 1}}, "joints": {}}
+    assert isinstance(ArticulationErrors.from_dict(as_int).parts["lid"].front_error_m, float)

@@ -280,3 +280,29 @@ def test_percentile_with_infinities() -> None:
     assert percentile([1.0, inf], 50.0) == inf  # between a value and +inf: +inf
     assert percentile([1.0, 2.0, inf], 50.0) == 2.0  # exactly on an order statistic
     assert percentile([1.0, inf, inf], 0.0) == 1.0 and percentile([1.0, inf, inf], 100.0) == inf
+
+
+def test_bootstrap_ci_defaults_are_the_summarys() -> None:
+    """A curve's interval (:func:`bootstrap_ci` with its defaults) is drawn as the run summary's
+    median interval is: seed 0, 2000 resamples; on data where another seed or one resample more
+    moves an end."""
+    from harness.metrics.stats import bootstrap_ci
+
+    values = list(np.random.default_rng(3).exponential(size=40))
+    assert bootstrap_ci(values, np.median) == bootstrap_median_ci(values, rng_seed=0, n_boot=2000)
+    idx = np.random.default_rng(0).integers(0, 40, size=(2000, 40))
+    means = np.sort(np.mean(np.asarray(values)[idx], axis=1))
+    assert bootstrap_ci(values) == pytest.approx(
+        (_percentile_by_hand(list(means), 2.5), _percentile_by_hand(list(means), 97.5)), abs=1e-12
+    )
+
+
+def test_bootstrap_computes_in_double_precision_whatever_the_input_dtype() -> None:
+    """Float32 values are resampled and reduced in float64: the interval equals that of the same
+    values cast to float64, for the mean and for the median."""
+    from harness.metrics.stats import bootstrap_ci
+
+    v32 = np.random.default_rng(4).normal(size=25).astype(np.float32)
+    v64 = v32.astype(np.float64)
+    assert bootstrap_ci(v32, n_boot=300) == bootstrap_ci(v64, n_boot=300)
+    assert bootstrap_median_ci(v32[:24], n_boot=300) == bootstrap_median_ci(v64[:24], n_boot=300)
