@@ -84,8 +84,8 @@ CASES = [
     (
         "failure class recorded as success",
         "harness/eval/episode.py",
-        'fields["success"] = bool(info["success"][0]) and fields["failure"] is None',
-        'fields["success"] = bool(info["success"][0])',
+        'fields["success"] = state.success and fields["failure"] is None',
+        'fields["success"] = state.success',
         "tests/harness/eval/test_episode_outcome.py",
     ),
 ]
