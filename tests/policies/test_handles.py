@@ -123,3 +123,186 @@ def test_a_handle_beyond_the_estimated_face_is_a_neighbours_and_never_taken() ->
     seen = find_handle(points, inside, E)
     assert seen is not None
     assert (transform_points(np.linalg.inv(POSE), seen.grasp[None])[0])[2] == pytest.approx(-2 * E[2], abs=0.01)
+
+
+def _local(point: np.ndarray) -> np.ndarray:
+    """A world point in the real drawer's frame."""
+    return transform_points(np.linalg.inv(POSE), point[None])[0]
+
+
+def test_a_flat_panel_is_found_exactly_where_it_crosses_the_estimates_axis() -> None:
+    """On a flat front the panel is the plane its points lie on (to half a millimetre), not an
+    average with the handle in front of it; ``panel_x`` is where that plane crosses the estimated
+    box's x axis, for an estimate yawed off the real box as for one on it."""
+    seen = find_handle(_world(_front()), POSE, E)
+    assert seen is not None
+    assert seen.panel_x == pytest.approx(PANEL_X, abs=5e-4)
+    yaw = np.deg2rad(12.0)
+    yawed = find_handle(_world(_front()), POSE @ make_pose(rot_z(yaw), [0.0, 0.0, 0.0]), E)
+    assert yawed is not None
+    assert yawed.panel_x == pytest.approx(PANEL_X / np.cos(yaw), abs=5e-4)
+
+
+def test_the_same_points_give_the_same_sighting_to_the_bit() -> None:
+    """The panel search is seeded: on a noisy front (each RANSAC plane holds a different share of
+    the points) the same points give the same handle, twice."""
+    cloud = _front()
+    cloud[:, 0] += np.random.default_rng(4).normal(0.0, 0.003, len(cloud))
+    a = find_handle(_world(cloud), POSE, E)
+    b = find_handle(_world(cloud), POSE, E)
+    assert a is not None and b is not None
+    np.testing.assert_array_equal(a.grasp, b.grasp)
+    assert (a.points, a.panel_x) == (b.points, b.panel_x)
+    np.testing.assert_array_equal(a.size, b.size)
+
+
+def test_a_table_in_the_window_is_no_panel_however_many_points_it_holds() -> None:
+    """A horizontal surface in the search window (a table top just below the drawer's bottom, seen
+    densely) holds more points than the front panel, but it does not face the box's x: the panel
+    is still the front, and the handle on it is found."""
+    xs, ys = np.meshgrid(np.arange(E[0] - 0.1, E[0] + 0.06, 0.002), np.arange(-E[1], E[1], 0.002))
+    table = np.stack([xs.ravel(), ys.ravel(), np.full(xs.size, -E[2] - 0.01)], axis=1)
+    cloud = np.concatenate([_front(), table])
+    seen = find_handle(_world(cloud), POSE, E)
+    assert seen is not None
+    assert seen.panel_x == pytest.approx(PANEL_X, abs=5e-4)
+    np.testing.assert_allclose(_local(seen.grasp), [PANEL_X + 0.035, 0.0, 0.0], atol=0.005)
+
+
+def test_drawers_of_any_proportions_have_their_handles_found() -> None:
+    """Wide and shallow, narrow and deep, tall with its handle near the top: the search window is
+    the estimated box's own front face, whatever its proportions."""
+    for extents, handle_z in (([0.22, 0.45, 0.08], 0.0), ([0.35, 0.10, 0.08], 0.0), ([0.22, 0.15, 0.30], 0.22)):
+        e = np.array(extents)
+        panel_x = e[0] - 0.04
+        face = _grid((-e[1], e[1]), (-e[2], e[2]), panel_x)
+        bar = _grid((-0.06, 0.06), (handle_z - 0.007, handle_z + 0.007), panel_x + 0.035, 0.003)
+        seen = find_handle(_world(np.concatenate([face, bar])), POSE, e)
+        assert seen is not None, extents
+        np.testing.assert_allclose(_local(seen.grasp), [panel_x + 0.035, 0.0, handle_z], atol=0.005)
+
+
+def test_an_estimated_face_too_narrow_still_sees_the_whole_handle_near_its_edge() -> None:
+    """The estimate's face ends 5 cm short of the real one's edge, just where the handle ends: the
+    margin keeps the handle whole, so it is grasped at its middle and measured in full."""
+    narrow = E - np.array([0.0, 0.05, 0.0])
+    seen = find_handle(_world(_front(handle_y=0.12)), POSE, narrow)
+    assert seen is not None
+    np.testing.assert_allclose(_local(seen.grasp), [PANEL_X + 0.035, 0.12, 0.0], atol=0.004)
+    assert seen.size[0] == pytest.approx(0.9 * 0.16, abs=0.01)  # the 5th to 95th percentile of a 16 cm bar
+
+
+def test_an_open_drawer_below_is_no_panel_of_this_one() -> None:
+    """The drawer below stands 5 cm open: its front, larger in view than this drawer's panel, lies
+    outside this drawer's window but for a strip along its edge, and this drawer's handle is found
+    on this drawer's panel."""
+    below = _grid((-E[1], E[1]), (-4 * E[2], -E[2] - 0.004), PANEL_X + 0.05)
+    seen = find_handle(_world(np.concatenate([_front(), below])), POSE, E)
+    assert seen is not None
+    assert seen.panel_x == pytest.approx(PANEL_X, abs=5e-4)
+    np.testing.assert_allclose(_local(seen.grasp), [PANEL_X + 0.035, 0.0, 0.0], atol=0.005)
+
+
+def test_an_object_standing_in_front_of_the_drawer_is_no_part_of_it() -> None:
+    """A box stands 15 cm in front of the drawer, hiding its lower half: its face, more points than
+    the panel left in view, lies beyond the window's reach ahead of the front, and the handle above
+    it is found on the drawer's panel."""
+    upper = _front(handle_z=0.04)
+    upper = upper[(upper[:, 2] >= 0.0) | (upper[:, 0] < PANEL_X - 0.01)]
+    box = _grid((-E[1] - 0.03, E[1] + 0.03), (-E[2] - 0.03, 0.0), E[0] + 0.15, 0.003)
+    seen = find_handle(_world(np.concatenate([upper, box])), POSE, E)
+    assert seen is not None
+    np.testing.assert_allclose(_local(seen.grasp), [PANEL_X + 0.035, 0.0, 0.04], atol=0.005)
+
+
+def test_a_handle_of_min_points_points_is_a_handle() -> None:
+    """A cluster of ``min_points`` points in front of the panel is a (small) handle; one fewer is noise."""
+    n = HandleSearch().min_points
+    knob = np.concatenate([_front(handle=False), [[PANEL_X + 0.03, 0.0, 0.0]] * n])
+    seen = find_handle(_world(knob), POSE, E)
+    assert seen is not None and seen.points == n
+    np.testing.assert_allclose(_local(seen.grasp), [PANEL_X + 0.03, 0.0, 0.0], atol=1e-9)
+    assert find_handle(_world(knob[:-1]), POSE, E) is None
+
+
+def test_a_sparse_bar_zigzagging_across_a_grid_row_is_one_handle() -> None:
+    """A thin bar sampled about once a centimetre, its points stepping up and down across a cell
+    boundary of the clustering grid, touches its neighbours' cells only at their corners: it is
+    still one handle (8-connected), not sixteen stray points."""
+    ys = np.arange(-0.08, 0.08, 0.01) + 0.005
+    zs = np.where(np.arange(len(ys)) % 2 == 0, 0.002, -0.002)
+    bar = np.stack([np.full(len(ys), PANEL_X + 0.035), ys, zs], axis=1)
+    seen = find_handle(_world(np.concatenate([_front(handle=False), bar])), POSE, E)
+    assert seen is not None and seen.points == len(ys)
+    np.testing.assert_allclose(_local(seen.grasp), [PANEL_X + 0.035, 0.0, 0.0], atol=0.005)
+
+
+def test_of_two_handles_on_the_face_the_one_nearest_its_centre_is_taken() -> None:
+    """A bar up and to the right of the centre and a knob farther off to the left, at mid-height:
+    the bar (7 cm from the centre, against the knob's 15 cm) is the handle; of two knobs, likewise
+    the nearer."""
+    knob = _grid((-0.165, -0.135), (-0.015, 0.015), PANEL_X + 0.03, 0.003)
+    cloud = np.concatenate([_front(handle_y=0.05, handle_z=0.05), knob])
+    seen = find_handle(_world(cloud), POSE, E)
+    assert seen is not None
+    np.testing.assert_allclose(_local(seen.grasp), [PANEL_X + 0.035, 0.05, 0.05], atol=0.005)
+    # two knobs: one 7 cm to the right at mid-height, one 8.5 cm off down and to the right
+    knobs = [
+        _grid((y - 0.015, y + 0.015), (z - 0.015, z + 0.015), PANEL_X + 0.03, 0.003)
+        for y, z in ((0.07, 0.0), (0.06, -0.06))
+    ]
+    seen = find_handle(_world(np.concatenate([_front(handle=False), *knobs])), POSE, E)
+    assert seen is not None
+    np.testing.assert_allclose(_local(seen.grasp)[1:], [0.07, 0.0], atol=0.005)
+
+
+def test_a_handle_off_centre_is_measured_across_the_face() -> None:
+    """The handle's size is its extent across the face (width, height), wherever on the face it is:
+    a 16 cm x 1.4 cm bar 5 cm above the centre (5th to 95th percentiles of its points)."""
+    seen = find_handle(_world(_front(handle_z=0.05)), POSE, E)
+    assert seen is not None
+    np.testing.assert_allclose(seen.size, [0.9 * 0.16, 0.9 * 0.014], atol=0.004)
+
+
+def test_a_neighbours_handle_off_to_one_side_beyond_the_face_is_never_taken() -> None:
+    """The drawer below's handle sits off to one side and centred 2 cm below the estimated face's
+    lower edge: it lies beyond the face however its points lie across, and the flush drawer has none."""
+    off = POSE @ make_pose(None, [0.0, 0.0, -0.06])  # estimate slid 6 cm towards the drawer below
+    below = _grid((-E[1], E[1]), (-3 * E[2], -E[2] - 0.004), PANEL_X)
+    bar = _grid((0.02, 0.18), (-2 * E[2] - 0.007, -2 * E[2] + 0.007), PANEL_X + 0.035, 0.003)
+    points = _world(np.concatenate([_front(handle=False), below, bar]))
+    assert find_handle(points, off, E) is None
+    # the same handle, 1 cm inside the estimated face, is taken: the window does hold it
+    seen = find_handle(points, POSE @ make_pose(None, [0.0, 0.0, -0.085]), E)
+    assert seen is not None
+    np.testing.assert_allclose(_local(seen.grasp)[1:], [0.1, -2 * E[2]], atol=0.01)
+
+
+def test_a_side_neighbours_handle_beyond_the_face_is_never_taken() -> None:
+    """The drawer beside this flush one has its handle reaching into the search window past the
+    estimated face's side edge: centred beyond the face, it is not this drawer's."""
+    side = _grid((E[1] + 0.004, 3 * E[1]), (-E[2], E[2]), PANEL_X)
+    bar = _grid((E[1] + 0.01, E[1] + 0.17), (-0.007, 0.007), PANEL_X + 0.035, 0.003)
+    assert find_handle(_world(np.concatenate([_front(handle=False), side, bar])), POSE, E) is None
+
+
+def test_a_grasp_band_narrower_than_the_points_spacing_grasps_the_whole_handle() -> None:
+    """With too few points within the grasp band of the handle's middle, the grasp is taken from all
+    of the handle's points: a grasp point still, at the bar's front middle."""
+    seen = find_handle(_world(_front()), POSE, E, HandleSearch(grasp_band=1e-5))
+    assert seen is not None
+    np.testing.assert_allclose(_local(seen.grasp), [PANEL_X + 0.035, 0.0, 0.0], atol=0.005)
+
+
+def test_a_long_bar_off_centre_seen_a_few_degrees_off_is_grasped_at_its_front_where_it_is_grasped() -> None:
+    """A 60 cm bar to one side of a wide front under an estimate yawed 4 deg: the front is taken
+    near where the bar is grasped (its middle), not at the bar's most forward end."""
+    bar = _grid((0.0, 0.6), (-0.006, 0.006), PANEL_X + 0.02, 0.003)
+    wide = E + np.array([0.0, 0.45, 0.0])
+    panel = _grid((-wide[1], wide[1]), (-E[2], E[2]), PANEL_X)
+    off = POSE @ make_pose(rot_z(np.deg2rad(4.0)), [0.0, 0.0, 0.0])
+    seen = find_handle(_world(np.concatenate([panel, bar])), off, wide)
+    assert seen is not None
+    local = _local(seen.grasp)
+    assert local[0] == pytest.approx(PANEL_X + 0.02, abs=0.004)
+    assert local[1] == pytest.approx(0.3, abs=0.01)

@@ -431,3 +431,22 @@ def test_the_step_hook_sees_every_step_and_changes_nothing() -> None:
         assert torch.equal(plain[0], hooked[0]) and torch.equal(plain[1], hooked[1])
         assert [t for t, _, _ in seen] == [10, 8, 5, 2]  # round(linspace(10, 0, 5)) but the last
         assert seen[-1][2] == 10  # after the last step every token holds a bin
+
+
+@pytest.mark.parametrize(("tau", "a_s"), [(1.0, 0.25), (2.0, 0.5)])
+def test_routing_with_tau_keeps_a_position_with_the_gumbel_max_frequencies(tau: float, a_s: float) -> None:
+    """Keeping round(L a_s) positions by log-confidence plus Gumbel noise of scale c = tau (1 - a_s)
+    is the Gumbel-max trick: a position is kept first with probability proportional to its
+    confidence to the power 1 / c (in proportion to the confidence itself at c = 1)."""
+    d = DiscreteDiffusion(bins=K, steps=T)
+    n, conf = 40_000, torch.tensor([0.7, 0.4, 0.3, 0.25])
+    probs = ((1.0 - conf[:, None]) / (K - 1)).expand(-1, K).clone()
+    probs[torch.arange(K), torch.arange(K)] = conf  # position i: x0_hat = i, with confidence conf[i]
+    length = round(1 / a_s)  # one position kept per row
+    x0_hat = torch.arange(K)[:length].expand(n, -1)
+    probs = probs[:length].expand(n, -1, -1)
+    out = d.route_step(x0_hat, probs, a_s, torch.Generator().manual_seed(13), tau=tau)
+    kept = out != K
+    assert (kept.sum(-1) == 1).all() and (out[kept] == x0_hat[kept]).all()
+    w = conf[:length].double() ** (1.0 / (tau * (1.0 - a_s)))
+    np.testing.assert_allclose(kept.double().mean(0).numpy(), (w / w.sum()).numpy(), atol=0.01)

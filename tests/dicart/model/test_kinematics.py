@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 import torch
@@ -184,3 +186,53 @@ def test_the_auxiliary_rotation_loss_is_off_by_default_and_keeps_the_predictions
     pred["rot6"] = torch.tensor(rng.normal(size=(b, 6)), dtype=torch.float32)
     assert float(kin_loss(pred, batch, "prismatic")) == float(base)  # rot_weight = 0 unless asked for
     assert kin_loss(pred, batch, "prismatic", 0.5).dtype == torch.float32
+
+
+def test_the_kinematic_loss_leaves_missing_parts_out_of_every_mean() -> None:
+    """With ``present`` (a slots network), each term is the mean over the joints and parts that
+    exist: a missing child's joint heads and extents do not count, whatever they predict."""
+    rng = np.random.default_rng(24)
+    b, p = 4, 3
+    j = p - 1
+    pred, batch = _heads(rng, b, j, p), _heads(rng, b, j, p)
+    for k in ("axis", "motion", "rest_dir"):
+        pred[k], batch[k] = (torch.nn.functional.normalize(x[k], dim=-1) for x in (pred, batch))
+    batch["rot"] = torch.eye(3, dtype=torch.float64).expand(b, p, 3, 3)
+    present = torch.tensor([[1, 1, 1], [1, 1, 0], [1, 0, 0], [1, 0, 1]], dtype=torch.float32)
+    for i, k in itertools.product(range(b), range(1, p)):  # a missing part's heads are far off
+        if not present[i, k]:
+            for key in ("axis", "pivot", "motion", "rest_dir", "rest_offset"):
+                pred[key][i, k - 1] = -10.0 * batch[key][i, k - 1] + 5.0
+            pred["slide"][i, k - 1] = 40.0
+            pred["extents"][i, k] = 30.0
+    joints = [(i, k) for i in range(b) for k in range(j) if present[i, k + 1]]
+    parts = [(i, k) for i in range(b) for k in range(p) if present[i, k]]
+
+    def dist(key: str) -> float:
+        return float(np.mean([np.linalg.norm((pred[key][i, k] - batch[key][i, k]).numpy()) for i, k in joints]))
+
+    def l1(key: str, where: list[tuple[int, int]]) -> float:
+        return float(np.mean([np.abs((pred[key][i, k] - batch[key][i, k]).numpy()).mean() for i, k in where]))
+
+    common = dist("axis") + l1("pivot", joints) + l1("rest_offset", joints) + l1("extents", parts)
+    assert float(kin_loss(pred, batch, "prismatic", present=present)) == pytest.approx(
+        common + l1("slide", joints), rel=1e-5
+    )
+    assert float(kin_loss(pred, batch, "revolute", present=present)) == pytest.approx(
+        common + dist("motion") + dist("rest_dir"), rel=1e-5
+    )
+    everything = torch.ones(b, p)
+    for kind in ("prismatic", "revolute"):  # every part present: the unmasked loss
+        assert float(kin_loss(pred, batch, kind, present=everything)) == pytest.approx(
+            float(kin_loss(pred, batch, kind)), rel=1e-6
+        )
+
+
+def test_a_masked_direction_loss_is_the_mean_over_the_counted_vectors_only() -> None:
+    """One counted vector gives its own distance, two the mean of theirs, none gives 0 (not nan)."""
+    a = torch.nn.functional.normalize(torch.tensor([[1.0, 0.2, 0.0], [0.0, 1.0, 0.0], [0.3, -1.0, 0.4]]), dim=-1)
+    b = torch.tensor([[1.0, 0.0, 0.0]]).expand(3, -1)
+    d = (a - b).norm(dim=-1)
+    assert float(direction_loss(a, b, torch.tensor([0.0, 1.0, 0.0]))) == pytest.approx(float(d[1]), rel=1e-6)
+    assert float(direction_loss(a, b, torch.tensor([1.0, 0.0, 1.0]))) == pytest.approx(float(d[0] + d[2]) / 2, rel=1e-6)
+    assert float(direction_loss(a, b, torch.zeros(3))) == 0.0

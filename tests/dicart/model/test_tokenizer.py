@@ -253,3 +253,18 @@ def test_soft_labels_stay_on_the_tokens_device() -> None:
     tok = PoseTokenizer(bins=12)
     labels = tok.soft_labels(torch.zeros(2, 12, dtype=torch.int64, device="meta"))
     assert labels.device.type == "meta" and labels.shape == (2, 12, 12)
+
+
+@pytest.mark.parametrize("mode", [0, 2, 4])
+def test_a_refinement_window_wider_than_the_range_is_the_expectation_over_every_bin(mode: int) -> None:
+    """A coarse tokenizer (5 bins) and a window of 8: every bin lies within the window, so a
+    bounded slot decodes to its distribution's mean bin centre, wherever its mode is."""
+    tok = PoseTokenizer(bins=5)
+    rng = np.random.default_rng(mode)
+    probs = rng.dirichlet(np.ones(tok.bins), size=TOKENS_PER_PART)  # (6, K)
+    probs[:, mode] += 2.0
+    probs /= probs.sum(-1, keepdims=True)
+    rot, trans = tok.decode_probs(probs, window=8)
+    np.testing.assert_allclose(trans[0], [probs[s] @ tok.centres(s) for s in (3, 4, 5)], atol=1e-12)
+    beta = Rotation.from_matrix(rot[0]).as_euler(EULER)[1]
+    assert beta == pytest.approx(float(probs[1] @ tok.centres(1)), abs=1e-9)
