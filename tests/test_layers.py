@@ -148,3 +148,17 @@ def test_dicart_uses_the_contract_the_metrics_and_the_public_eval_api() -> None:
                 t for t in targets if t.startswith("harness") and t != "harness.eval" and not t.startswith(allowed)
             )
             assert not bad, f"{name} imports {bad}"
+
+
+def test_no_function_of_the_harness_tasks_or_policies_is_over_80_lines() -> None:
+    """Long functions hide what they do; split by concept (the 400-line file cap is the other
+    half of the rule)."""
+    long = {}
+    for name, path in _sources().items():
+        if name.split(".")[0] in ("harness", "tasks", "policies"):
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                    n = (node.end_lineno or node.lineno) - node.lineno + 1
+                    if n > 80:
+                        long[f"{path.relative_to(ROOT)}:{node.name}"] = n
+    assert not long, long

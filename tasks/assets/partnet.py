@@ -217,15 +217,7 @@ def infer_mapping(directory: str | Path, category: str | None = None) -> tuple[d
     root, top = _root(tree, d, targets)
     body = g.in_root(tree, top, g.part_points(tree, d, top))
     box = (body.min(axis=0), body.max(axis=0))
-    limits: dict[str, list[float]] = {}
-    for joint in [j for j in targets if j.type == "continuous"]:
-        lo, hi = g.hinge_range(tree, joint, g.part_points(tree, d, joint.child), body, FREE_HINGE_OPENING)
-        limits[joint.name] = [round(lo, 6), round(hi, 6)]
-        tree.set_limits(joint.name, *limits[joint.name])
-        warnings.append(
-            f"the hinge {joint.name!r} has no limits (continuous): closed where the lid lies flat, "
-            f"{np.rad2deg(FREE_HINGE_OPENING):.0f} degrees of opening assumed ('joint_limits')"
-        )
+    limits = _free_hinge_limits(tree, d, targets, body, warnings)
     targets = [tree.joints[j.child] for j in targets]
     closed = [j for j in tree.joints.values() if j.type in MOVABLE and j not in targets]
     reversed_ = {
@@ -235,22 +227,7 @@ def infer_mapping(directory: str | Path, category: str | None = None) -> tuple[d
     }
     front = g.front(cat, tree, targets, reversed_, body)
     if cat == "drawer":
-        shut = {j.name: j.limits[1] if j.name in reversed_ else j.limits[0] for j in (*targets, *closed)}
-        hidden = g.hidden_drawers(tree, d, targets, closed, shut, front)
-        if len(hidden) == len(targets):
-            raise UrdfError(
-                f"{tree.path}: every drawer lies behind a closed door ("
-                + ", ".join(f"{k} behind {v}" for k, v in hidden.items())
-                + "); the robot cannot reach one, and OpenDrawer-v2 holds doors closed"
-            )
-        for link, door in hidden.items():
-            warnings.append(f"the drawer {link} lies behind the closed door {door}: kept closed, not a part")
-        closed += [j for j in targets if j.child in hidden]
-        targets = [j for j in targets if j.child not in hidden]
-        bare = _handleless(tree, targets, ids, semantics)
-        warnings += [f"the drawer {j.child} has no handle: kept closed, not a part ({NO_HANDLE})" for j in bare]
-        closed += bare
-        targets = [j for j in targets if j not in bare]
+        targets, closed = _reachable_drawers(tree, d, targets, closed, reversed_, front, ids, semantics, warnings)
     spec: dict[str, Any] = {
         "category": cat,
         "parts": {ROOT_PART[cat]: root, **{f"part_{i}": j.child for i, j in enumerate(targets)}},
@@ -259,17 +236,89 @@ def infer_mapping(directory: str | Path, category: str | None = None) -> tuple[d
         "reverse_joints": sorted(reversed_),
         "keep_closed": [j.child for j in closed],
     }
+    asset = _name_parts(d, spec, cat)
+    warnings += _posture_warnings(asset, cat)
+    _size_and_describe(spec, tree, d, asset, cat, ids, semantics)
+    return spec, warnings
+
+
+def _free_hinge_limits(
+    tree: UrdfTree, d: Path, targets: list[Any], body: np.ndarray, warnings: list[str]
+) -> dict[str, list[float]]:
+    """Limits for the target hinges without any (``continuous``): closed where the lid lies flat,
+    :data:`FREE_HINGE_OPENING` of opening; set on ``tree`` and returned for the mapping."""
+    limits: dict[str, list[float]] = {}
+    for joint in [j for j in targets if j.type == "continuous"]:
+        lo, hi = g.hinge_range(tree, joint, g.part_points(tree, d, joint.child), body, FREE_HINGE_OPENING)
+        limits[joint.name] = [round(lo, 6), round(hi, 6)]
+        tree.set_limits(joint.name, *limits[joint.name])
+        warnings.append(
+            f"the hinge {joint.name!r} has no limits (continuous): closed where the lid lies flat, "
+            f"{np.rad2deg(FREE_HINGE_OPENING):.0f} degrees of opening assumed ('joint_limits')"
+        )
+    return limits
+
+
+def _reachable_drawers(
+    tree: UrdfTree,
+    d: Path,
+    targets: list[Any],
+    closed: list[Any],
+    reversed_: set[str],
+    front: np.ndarray,
+    ids: Any,
+    semantics: dict[str, Any],
+    warnings: list[str],
+) -> tuple[list[Any], list[Any]]:
+    """The drawers the robot can open (targets) and the joints kept closed: a drawer behind a
+    closed door or without a handle is kept closed, with a warning; none left is an error."""
+    shut = {j.name: j.limits[1] if j.name in reversed_ else j.limits[0] for j in (*targets, *closed)}
+    hidden = g.hidden_drawers(tree, d, targets, closed, shut, front)
+    if len(hidden) == len(targets):
+        raise UrdfError(
+            f"{tree.path}: every drawer lies behind a closed door ("
+            + ", ".join(f"{k} behind {v}" for k, v in hidden.items())
+            + "); the robot cannot reach one, and OpenDrawer-v2 holds doors closed"
+        )
+    for link, door in hidden.items():
+        warnings.append(f"the drawer {link} lies behind the closed door {door}: kept closed, not a part")
+    closed = closed + [j for j in targets if j.child in hidden]
+    targets = [j for j in targets if j.child not in hidden]
+    bare = _handleless(tree, targets, ids, semantics)
+    warnings += [f"the drawer {j.child} has no handle: kept closed, not a part ({NO_HANDLE})" for j in bare]
+    return [j for j in targets if j not in bare], closed + bare
+
+
+def _name_parts(d: Path, spec: dict[str, Any], cat: str) -> Any:
+    """Name the parts by the category's rule (drawers top to bottom, then left to right; the
+    laptop's lid) in ``spec``; returns the asset the named mapping loads as."""
     asset = asset_from_spec(d, spec, d / MAPPING_FILE)
     order = [ROOT_PART[cat], *g.drawer_order(asset)] if cat == "drawer" else list(asset.part_names)
     child_names = ["lid"] if cat == "laptop" else [f"drawer_{i}" for i in range(len(order) - 1)]
     rename = dict(zip(order, [ROOT_PART[cat], *child_names], strict=True))
     spec["parts"] = {rename[p]: asset.part_links[p] for p in order}
-    asset = asset_from_spec(d, spec, d / MAPPING_FILE)
+    return asset_from_spec(d, spec, d / MAPPING_FILE)
+
+
+def _posture_warnings(asset: Any, cat: str) -> list[str]:
+    """What suggests a laptop does not stand upright or its hinge range is not the dataset's."""
+    if cat != "laptop":
+        return []
+    out = []
     half = asset.extents[asset.part_names[0]]
-    if cat == "laptop" and int(np.argmin(half)) != 2:
-        warnings.append(f"the base is not thinnest along up (half sizes {half.round(3).tolist()}): is it upright?")
-    if cat == "laptop" and int(np.argmin(asset.extents["lid"])) != 2:
-        warnings.append("the lid does not lie flat at its closed limit: is the hinge's range the dataset's?")
+    if int(np.argmin(half)) != 2:
+        out.append(f"the base is not thinnest along up (half sizes {half.round(3).tolist()}): is it upright?")
+    if int(np.argmin(asset.extents["lid"])) != 2:
+        out.append("the lid does not lie flat at its closed limit: is the hinge's range the dataset's?")
+    return out
+
+
+def _size_and_describe(
+    spec: dict[str, Any], tree: UrdfTree, d: Path, asset: Any, cat: str, ids: Any, semantics: dict[str, Any]
+) -> None:
+    """Add to ``spec`` the real-size scale range, the joints' dynamics, the measured handles and
+    where the object came from."""
+    half = asset.extents[asset.part_names[0]]
     measure, axis, (lo, hi) = SIZES[cat]
     raw = 2 * float(half[axis])
     tops = [float(half[2] + asset.closed_poses[p][2, 3]) for p in asset.part_names[1:]]
@@ -299,7 +348,6 @@ def infer_mapping(directory: str | Path, category: str | None = None) -> tuple[d
         "labels": {link: " ".join(semantics.get(link, ("?", "?"))) for link in tree.links if link in semantics},
         "scale_from": f"{measure} {raw:.4g} in the URDF; real ones {lo:.2f}-{hi:.2f} m{reach_note}",
     }
-    return spec, warnings
 
 
 def import_asset(

@@ -57,15 +57,14 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from harness.contract.geometry import invert_pose, make_pose
 from tasks.assets import mapping as m
 from tasks.assets.mapping import JointDynamics
 from tasks.assets.mesh_files import drop_empty_meshes
+from tasks.assets.part_boxes import part_boxes
 from tasks.assets.spec import FloatArray, Handle
 from tasks.assets.textures import strip_missing_textures
-from tasks.assets.urdf_tree import UrdfError, UrdfTree, _geometry_points, _origin
+from tasks.assets.urdf_tree import UrdfError, UrdfTree, _origin
 
 __all__ = ["MAPPING_FILE", "JointDynamics", "UrdfAsset", "UrdfError", "_origin", "load_urdf_asset"]
 
@@ -206,6 +205,22 @@ def load_urdf_asset(directory: str | os.PathLike[str], mapping: str | os.PathLik
     return asset_from_spec(d, spec, map_path)
 
 
+def _check_moving_parts(
+    tree: UrdfTree, part_links: dict[str, str], parts: tuple[str, ...], semantic_links: set[str], semantics: Path
+) -> None:
+    """Every part but the root is a link the semantics list and the child of a revolute or
+    prismatic joint."""
+    for part in parts:
+        link = part_links[part]
+        if link not in semantic_links:
+            raise UrdfError(f"{semantics}: link {link!r} of part {part!r} is not listed")
+        joint = tree.joints.get(link)
+        if joint is None or joint.type not in ("revolute", "prismatic"):
+            raise UrdfError(
+                f"{tree.path}: link {link!r} of part {part!r} must be the child of a revolute or prismatic joint"
+            )
+
+
 def asset_from_spec(d: Path, spec: Any, map_path: Path) -> UrdfAsset:
     """:func:`load_urdf_asset` of a mapping already read (``map_path`` names it in errors)."""
     urdf, semantics = d / "mobility.urdf", d / "semantics.txt"
@@ -231,15 +246,7 @@ def asset_from_spec(d: Path, spec: Any, map_path: Path) -> UrdfAsset:
             )
     names = tuple(part_links)
     root_link = part_links[names[0]]
-    for part in names[1:]:
-        link = part_links[part]
-        if link not in semantic_links:
-            raise UrdfError(f"{semantics}: link {link!r} of part {part!r} is not listed")
-        joint = tree.joints.get(link)
-        if joint is None or joint.type not in ("revolute", "prismatic"):
-            raise UrdfError(
-                f"{urdf}: link {link!r} of part {part!r} must be the child of a revolute or prismatic joint"
-            )
+    _check_moving_parts(tree, part_links, names[1:], semantic_links, semantics)
     lo_scale, hi_scale = m.scale_range(spec.get("scale", 1.0), str(map_path))
     dynamics = m.joint_dynamics(spec.get("joint_dynamics", {}), names[1:], str(map_path))
     for name in m.link_names(spec.get("reverse_joints", []), "reverse_joints", tree._elems, str(map_path)):
@@ -264,36 +271,7 @@ def asset_from_spec(d: Path, spec: Any, map_path: Path) -> UrdfAsset:
     rotations = spec.get("canonical_rotation", {})
     if not isinstance(rotations, dict):
         raise UrdfError(f"{map_path}: 'canonical_rotation' must map links to 3x3 matrices, got {rotations!r}")
-    offsets: dict[str, FloatArray] = {}
-    extents: dict[str, FloatArray] = {}
-    for part, link in part_links.items():
-        pts = []
-        for col in links[link].findall("collision"):
-            where = f"{urdf}: link {link!r} collision"
-            geom = col.find("geometry")
-            if geom is None:
-                raise UrdfError(f"{where}: no <geometry>")
-            local = _geometry_points(geom, d, where)
-            t = _origin(col, where)
-            pts.append(local @ t[:3, :3].T + t[:3, 3])
-        if not pts:
-            raise UrdfError(f"{urdf}: link {link!r} of part {part!r} has no collision geometry")
-        if link in rotations:
-            try:
-                rot = np.asarray(rotations[link], dtype=np.float64)
-            except (TypeError, ValueError) as exc:
-                raise UrdfError(f"{map_path}: canonical_rotation of {link!r} is not a matrix: {exc}") from exc
-        elif axes is not None:
-            # The object's axes, from the URDF root frame into this link's frame at closed.
-            rot = tree.pose(link)[:3, :3].T @ t_root[:3, :3].T @ axes
-        else:
-            rot = np.eye(3)
-        if rot.shape != (3, 3) or not np.allclose(rot @ rot.T, np.eye(3), atol=1e-6):
-            raise UrdfError(f"{map_path}: canonical_rotation of {link!r} is not a rotation matrix")
-        canon = np.concatenate(pts) @ rot  # (N, 3) in canonical axes
-        lo, hi = canon.min(axis=0), canon.max(axis=0)
-        offsets[part] = make_pose(rot, rot @ ((lo + hi) / 2))
-        extents[part] = np.maximum((hi - lo) / 2, 1e-4)
+    offsets, extents = part_boxes(tree, d, part_links, rotations, axes, t_root, map_path)
     root_frame = invert_pose(offsets[names[0]])
     closed_poses = {p: root_frame @ tree.pose(part_links[p]) @ offsets[p] for p in names}
     sim_urdf = _write_derived(tree, d, spec)
