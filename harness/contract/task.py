@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, Protocol, cast, runtime_checkable
 
 import numpy as np
 
@@ -62,16 +62,16 @@ class Task(Protocol):
         ...
 
 
+_MEMBERS = ("instance_id", "target_part", "goal", "capture", "ground_truth", "visible_ratio", "observe",
+            "robot_state", "evaluate")  # fmt: skip
+
+
 def check_task(task: object) -> Task:
     """``task`` as a :class:`Task`, or a :class:`ContractError` naming the members it lacks."""
-    missing = [name for name in ("instance_id", "target_part", "goal", *_METHODS) if not hasattr(task, name)]
+    missing = [name for name in _MEMBERS if not hasattr(task, name)]
     if missing:
         raise ContractError(f"task {type(task).__name__} lacks {', '.join(missing)} of the Task protocol")
-    assert isinstance(task, Task)
-    return task
-
-
-_METHODS = ("capture", "ground_truth", "visible_ratio", "observe", "robot_state", "evaluate")
+    return cast(Task, task)  # what isinstance(task, Task) would check again
 
 
 def _first(value: Any) -> Any:

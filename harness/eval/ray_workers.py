@@ -190,8 +190,7 @@ class _Actors:
     def events(self, pool: Sequence[_Actor]) -> dict[_Actor, Event]:
         pending = [r for s in pool for r in (s.starting, s.call) if r is not None]
         done = set(self.ray.wait(pending, num_returns=1, timeout=0.05)[0]) if pending else set()
-        news = {s: e for s in pool if (e := self._collect(s, done)) is not None}
-        return news
+        return {s: e for s in pool if (e := self._collect(s, done)) is not None}
 
     def _collect(self, slot: _Actor, done: set[Any]) -> Event | None:
         """The outcome of the slot's finished call, if one finished (each call's one outcome is

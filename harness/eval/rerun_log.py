@@ -50,11 +50,13 @@ def _log_articulation(rec: rr.RecordingStream, root: str, art: ArticulationEstim
 
 def _points3(value: Any) -> np.ndarray | None:
     """``value`` as an (N, 3) array of finite points, or None if it is not one."""
+    if value is None:
+        return None
     try:
-        pts = np.asarray(value, dtype=np.float64).reshape(-1, 3) if value is not None else None
+        pts = np.asarray(value, dtype=np.float64).reshape(-1, 3)
     except (TypeError, ValueError):
         return None
-    return pts if pts is not None and len(pts) and np.isfinite(pts).all() else None
+    return pts if len(pts) and np.isfinite(pts).all() else None
 
 
 def write_episode(path: Path, record: EpisodeRecord, points_camera: np.ndarray) -> None:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Iterator, Sequence
-from typing import Any, Generic, Protocol, TypeVar
+from typing import Any, Protocol, TypeVar
 
 from harness.eval.config import RunError
 from harness.eval.records import EpisodeRecord
@@ -73,25 +73,6 @@ class WorkerPool(Protocol[S]):
         ...
 
 
-class _Loop(Generic[S]):
-    """State of one :func:`schedule` call."""
-
-    def __init__(self, backend: WorkerPool[S], workers: int, seeds: int) -> None:
-        self.backend, self.workers, self.seeds = backend, workers, seeds
-        self.respawns = 0
-
-    def replace(self, slot: S, cause: tuple[str, str], queue: list[int]) -> tuple[S | None, EpisodeRecord | None]:
-        """Kill ``slot``'s worker for ``cause``; start another while seeds wait (a cluster's
-        worker costs a build), else retire it (None). Returns the new worker and the failed
-        record of the episode the old one held."""
-        self.respawns += 1
-        if self.respawns > 2 * self.workers + self.seeds:  # every seed's worker once, and twice the pool
-            raise RunError(f"evaluation workers keep dying ({cause[1]}); giving up")
-        self.backend.kill(slot)
-        new = self.backend.spawn() if queue else None
-        return new, None if slot.seed is None else failed_record(slot.seed, *cause)
-
-
 def schedule(
     backend: WorkerPool[S],
     seeds: Sequence[int],
@@ -102,7 +83,7 @@ def schedule(
     """Yield one record per seed (in completion order), on at most ``workers`` workers (never
     more than seeds). See the module's docstring."""
     queue = list(seeds)
-    loop = _Loop(backend, workers, len(queue))
+    respawns = 0
     pool: list[S] = []
     try:
         pool = [backend.spawn() for _ in range(min(workers, len(queue)))]
@@ -114,32 +95,36 @@ def schedule(
             news = backend.events(pool)
             retired: list[S] = []
             for i, s in enumerate(pool):
-                event = news.get(s)
-                cause: tuple[str, str] | None = None
-                if event is not None and event.kind == "ready":
+                event = news.get(s, Event(""))
+                kind, payload = event.kind, event.payload
+                if kind == "ready":
                     s.ready = True
                     continue
-                if event is not None and event.kind == "record":
+                if kind == "record":
                     s.seed = None
-                    yield event.payload
+                    yield payload
                     continue
-                if event is not None and event.kind == "fatal":
-                    raise startup_failure(event.payload)
+                if kind == "fatal":
+                    raise startup_failure(payload)
                 now = time.monotonic()
-                if event is not None and event.kind == "crashed":
-                    cause = event.payload
+                if kind == "crashed":
+                    cause = payload
                 elif s.seed is not None and now - s.started > episode_timeout:
                     cause = timeout_cause(episode_timeout)
                 elif not s.ready and now - s.born > startup_timeout:
                     raise RunError(f"evaluation worker did not start within {startup_timeout:.0f} s")
-                if cause is not None:
-                    new, failed = loop.replace(s, cause, queue)
-                    if new is None:
-                        retired.append(s)
-                    else:
-                        pool[i] = new  # in place: a run stopped at the next yield stops the new one too
-                    if failed is not None:
-                        yield failed
+                else:
+                    continue
+                respawns += 1
+                if respawns > 2 * workers + len(seeds):  # every seed's worker once, and twice the pool
+                    raise RunError(f"evaluation workers keep dying ({cause[1]}); giving up")
+                backend.kill(s)
+                if queue:  # replaced only while seeds wait for it: a cluster's worker costs a build
+                    pool[i] = backend.spawn()  # in place: a run stopped at the next yield stops it too
+                else:
+                    retired.append(s)
+                if s.seed is not None:
+                    yield failed_record(s.seed, *cause)
             pool = [s for s in pool if s not in retired]
     finally:
         backend.stop(pool)
