@@ -2,6 +2,8 @@
 
 - :mod:`harness.contract`: the data contract every package speaks (types, categories, the
   estimator and policy protocols, registries); numpy and scipy only.
+- :mod:`harness.remote`: the estimator's own process (the wire protocol and the server an
+  isolated estimator runs in); the contract only, so that process starts light.
 - :mod:`harness.metrics`: pose errors and statistics, pure functions.
 - :mod:`harness.eval`: the orchestration layer: configuration, episodes, workers, records and
   runs; it finds tasks, policies and estimators by name through the registries.

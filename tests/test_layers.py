@@ -137,6 +137,30 @@ def test_analysis_reads_results_and_runs_nothing() -> None:
             assert not bad, f"{name} imports {bad}"
 
 
+def test_the_estimator_server_starts_on_the_contract_alone() -> None:
+    """The server an isolated estimator runs in (``python -m harness.remote.server``) imports
+    from the project only the contract: followed through every import, the parent packages
+    Python imports on the way included, it never reaches ``harness.eval`` (a second's start)."""
+    edges = _project_edges()
+    allowed = ("harness.contract", "harness.remote")
+    assert any(n.startswith("harness.remote.") for n in edges), "harness.remote has no modules"
+    for name, targets in edges.items():
+        if name.startswith("harness.remote"):
+            bad = sorted(t for t in targets if not t.startswith(allowed))
+            assert not bad, f"{name} imports {bad}"
+    reached: set[str] = set()
+    todo = ["harness.remote.server"]
+    while todo:
+        name = todo.pop()
+        if name in reached:
+            continue
+        reached.add(name)
+        parents = [".".join(name.split(".")[:i]) for i in range(1, name.count(".") + 1)]
+        todo.extend([*edges[name], *(p for p in parents if p in edges)])
+    bad = sorted(n for n in reached if n != "harness" and not n.startswith(allowed))
+    assert not bad, f"python -m harness.remote.server imports {bad}"
+
+
 def test_dicart_uses_the_contract_the_metrics_and_the_public_eval_api() -> None:
     """DICArt is an estimator package beside the harness: the contract, the metrics, the
     mean-pose fit it feeds, and ``harness.eval``'s public names (running episodes, reading runs),

@@ -5,7 +5,7 @@ An estimator receives an :class:`~harness.contract.types.Observation` and return
 to it: only apeloop's own oracles, listed by class in :data:`harness.eval.factory.PRIVILEGED`,
 get the one ground-truth channel, :meth:`Estimator.receive_ground_truth`, opened by the episode
 before each estimate; every other estimator runs in its own process
-(:mod:`harness.contract.remote`), out of reach of the simulator. Estimators are named by spec
+(:mod:`harness.remote.server`), out of reach of the simulator. Estimators are named by spec
 strings ``NAME[:key=value,...]`` and found in :data:`~harness.contract.registry.ESTIMATORS`.
 """
 

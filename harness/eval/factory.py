@@ -10,10 +10,10 @@ from typing import Any
 from harness.contract.estimator import Estimator
 from harness.contract.policy import Policy
 from harness.contract.registry import CATEGORIES, ESTIMATORS, POLICIES, TASKS, RegistryError, check_options, parse_spec
-from harness.contract.remote import class_path, class_provenance, import_class, resolved_options
 from harness.estimators.oracle import NoisyOracleEstimator, OracleEstimator
 from harness.eval.config import EvalConfig
 from harness.eval.isolation import IsolatedEstimator, RemoteError
+from harness.remote.server import class_path, class_provenance, import_class, resolved_options
 
 PRIVILEGED: tuple[type[Estimator], ...] = (OracleEstimator, NoisyOracleEstimator)
 """The only classes that receive ground truth, compared by identity (a subclass is not one)."""

@@ -1,6 +1,6 @@
 """Estimators in their own process, behind a proxy the episode drives like any estimator.
 
-:class:`IsolatedEstimator` starts the estimator server (:mod:`harness.contract.remote`) in a
+:class:`IsolatedEstimator` starts the estimator server (:mod:`harness.remote.server`) in a
 fresh interpreter, which imports and builds the estimator there: no plugin holds a reference to
 the simulator, the ground truth or the runner, and a plugin that hangs or crashes takes down its
 own process only. An estimate that exceeds the timeout kills the process
@@ -25,8 +25,8 @@ import numpy as np
 from harness.contract.errors import ContractError
 from harness.contract.estimator import Estimator, EstimatorError
 from harness.contract.registry import CATEGORIES
-from harness.contract.remote import PROTOCOL, Channel, ProtocolError, observation_message
 from harness.contract.types import ArticulationEstimate, Goal, Observation
+from harness.remote.server import PROTOCOL, Channel, ProtocolError, observation_message
 
 PIPE_BYTES = 1 << 20
 """Pipe buffer asked for towards the estimator (Linux): a 320x240 observation in one go."""
@@ -135,7 +135,7 @@ class IsolatedEstimator(Estimator):
         python = self.python or sys.executable
         try:
             proc = subprocess.Popen(
-                [python, "-m", "harness.contract.remote"],
+                [python, "-m", "harness.remote.server"],
                 stdin=subprocess.PIPE,
                 stdout=subprocess.PIPE,
                 env=_child_env(self.python),

@@ -32,11 +32,11 @@ from harness.contract import (
     RegistryError,
 )
 from harness.contract.geometry import axis_angle_matrix
-from harness.contract.remote import Channel, ProtocolError, class_provenance
 from harness.estimators.dummy import DummyEstimator
 from harness.estimators.oracle import OracleEstimator
 from harness.eval.factory import estimator_config, estimator_provenance, open_estimator
 from harness.eval.isolation import EstimatorCrashed, EstimatorTimeout, IsolatedEstimator
+from harness.remote.server import Channel, ProtocolError, class_provenance
 
 pytestmark = pytest.mark.unit
 

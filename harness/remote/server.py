@@ -5,7 +5,7 @@ The harness never holds a non-privileged estimator in its own process: it starts
 and answers requests over the child's stdin and stdout, so the estimator holds no reference to
 the simulator, the ground truth or the runner. Run it as::
 
-    python -m harness.contract.remote
+    python -m harness.remote.server
 
 The harness starts it with its own interpreter by default. To run your estimator in your own
 Python environment (your torch, your CUDA), install apeloop and your package there and give the
