@@ -11,6 +11,7 @@ import atexit
 import contextlib
 import json
 import os
+import shlex
 import sys
 from pathlib import Path
 from typing import Any
@@ -69,6 +70,19 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     print(to_markdown(result))
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=2))
+    return 0
+
+
+def _cmd_results(args: argparse.Namespace) -> int:
+    from harness.analysis.results import require_run_dirs, write_results_page
+
+    require_run_dirs(args.dirs)
+    runs = _load_runs("results", args.dirs)
+    command = shlex.join(
+        ["apeloop", "results", *args.dirs, "--out", args.out, *(["--title", args.title] if args.title else [])]
+    )
+    path = write_results_page(runs, Path(args.out), command, title=args.title)
+    print(f"wrote {path} ({len(runs)} run{'s' * (len(runs) != 1)})")
     return 0
 
 
@@ -145,7 +159,7 @@ def _add_core_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def _add_results(sub: argparse._SubParsersAction) -> None:
-    """Commands that read and join runs: ``merge``, ``report``, ``compare``, ``check``."""
+    """Commands that read and join runs: ``merge``, ``report``, ``results``, ``compare``, ``check``."""
     p = sub.add_parser("merge", help="join the shard directories of a run (eval --shard I/N) into one run directory")
     p.add_argument("dirs", nargs="+", metavar="SHARD_DIR")
     p.add_argument("--out", required=True, help="the merged run's directory (new or empty)")
@@ -159,6 +173,14 @@ def _add_results(sub: argparse._SubParsersAction) -> None:
     p.add_argument("dirs", nargs="+", help="run directories (apeloop eval --out), and sweep directories")
     p.add_argument("--out", default="runs/report", help="where report.md and its plots go (default runs/report)")
     p.set_defaults(func=_cmd_report)
+    p = sub.add_parser(
+        "results",
+        help="a results page (markdown) generated from run directories: dated, with the runs' git revision",
+    )
+    p.add_argument("dirs", nargs="+", metavar="RUN_DIR", help="run directories (apeloop eval --out)")
+    p.add_argument("--out", required=True, metavar="FILE.md", help="the page to write")
+    p.add_argument("--title", default=None, help="the page's title (default 'apeloop results')")
+    p.set_defaults(func=_cmd_results)
     p = sub.add_parser("compare", help="paired comparison of runs on the same seeds (exact McNemar)")
     p.add_argument("dirs", nargs="+", help="the first run is compared with each of the others")
     p.add_argument("--json", default=None, help="also write the comparison as JSON")

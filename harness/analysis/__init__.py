@@ -1,2 +1,3 @@
-"""What a researcher reads from finished runs: reports with plots, paired comparisons, the CI
-regression gate and tolerance sweeps. Everything here reads the runs' result files only."""
+"""What a researcher reads from finished runs: reports with plots, the generated results page,
+paired comparisons, the CI regression gate and tolerance sweeps. Everything here reads the runs'
+result files only."""

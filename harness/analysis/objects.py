@@ -40,44 +40,57 @@ def spans_user_objects(run: Run) -> bool:
     return len(ids) >= 2 and all(i.startswith(USER_OBJECT_PREFIX) for i in ids)
 
 
-def _median_target_error(records: list[EpisodeRecord], key: str) -> float | None:
-    """Median of the target part's error ``key``; an episode without one counts as +inf, as in
-    the run's summary (:func:`harness.metrics.stats.summarize`)."""
+def target_error_summary(records: list[EpisodeRecord], key: str) -> dict[str, float | int | None]:
+    """Mean and median of the target part's error ``key`` (:func:`harness.metrics.stats.summarize`):
+    an episode without one (no estimate) is ``failed``, +inf in the median as in the run's
+    summary, and left out of the mean."""
     values = [r.target_error(key) for r in records]
-    median = summarize([v if math.isfinite(v) else None for v in values])["median"]
+    return summarize([v if math.isfinite(v) else None for v in values])
+
+
+def _median_target_error(records: list[EpisodeRecord], key: str) -> float | None:
+    median = target_error_summary(records, key)["median"]
     return None if median is None else float(median)
 
 
-def object_breakdown(run: Run) -> list[dict[str, Any]]:
-    """One row per object, by instance id, then :data:`NO_OBJECT` if any episode recorded none.
-
-    Returns:
-        Rows of ``object``, ``episodes``, ``successes``, ``success_rate``, ``ci95`` (Wilson),
-        ``failures`` (class -> episodes, sorted by class) and the median target errors
-        :data:`TARGET_ERRORS` (None for no episode; +inf when most had no estimate).
-    """
+def by_object(run: Run) -> list[tuple[str, list[EpisodeRecord]]]:
+    """``run``'s records grouped by object: by instance id, then :data:`NO_OBJECT` if any
+    episode recorded none."""
     groups: dict[str, list[EpisodeRecord]] = {}
     for r in run.records:
         groups.setdefault(NO_OBJECT if r.instance is None else r.instance, []).append(r)
     order = sorted(k for k in groups if k != NO_OBJECT) + ([NO_OBJECT] if NO_OBJECT in groups else [])
-    rows = []
-    for name in order:
-        records = groups[name]
-        wins = sum(r.success for r in records)
-        row: dict[str, Any] = {
-            "object": name,
-            "episodes": len(records),
-            "successes": wins,
-            "success_rate": wins / len(records),
-            "ci95": wilson_interval(wins, len(records)),
-            "failures": dict(sorted(Counter(r.failure for r in records if r.failure).items())),
-        }
-        row.update({key: _median_target_error(records, key) for key in TARGET_ERRORS})
-        rows.append(row)
-    return rows
+    return [(name, groups[name]) for name in order]
 
 
-def _fmt(x: float | None) -> str:
+def tally(records: list[EpisodeRecord]) -> dict[str, Any]:
+    """``episodes``, ``successes``, ``success_rate``, ``ci95`` (Wilson; (0, 1) for none) and
+    ``failures`` (class -> episodes, sorted by class) of some records."""
+    wins = sum(r.success for r in records)
+    return {
+        "episodes": len(records),
+        "successes": wins,
+        "success_rate": wins / len(records) if records else 0.0,
+        "ci95": wilson_interval(wins, len(records)),
+        "failures": dict(sorted(Counter(r.failure for r in records if r.failure).items())),
+    }
+
+
+def object_breakdown(run: Run) -> list[dict[str, Any]]:
+    """One row per object, in the order of :func:`by_object`.
+
+    Returns:
+        Rows of ``object``, the counts of :func:`tally` and the median target errors
+        :data:`TARGET_ERRORS` (None for no episode; +inf when most had no estimate).
+    """
+    return [
+        {"object": name, **tally(records), **{key: _median_target_error(records, key) for key in TARGET_ERRORS}}
+        for name, records in by_object(run)
+    ]
+
+
+def fmt_number(x: float | None) -> str:
+    """A number in a table: ``n/a`` for None, ``inf``, else 4 significant digits."""
     return "n/a" if x is None else ("inf" if x == math.inf else f"{x:.4g}")
 
 
@@ -108,7 +121,7 @@ def objects_markdown(runs: list[Run]) -> list[str]:
             md.append(
                 f"| {run.summary.task} | {run_label(run)} | {row['object']} | {row['episodes']} | "
                 f"{row['success_rate']:.3f} | {lo:.3f}-{hi:.3f} | {failures} | "
-                f"{_fmt(row['rotation_error_deg'])} | {_fmt(row['translation_error_m'])} |"
+                f"{fmt_number(row['rotation_error_deg'])} | {fmt_number(row['translation_error_m'])} |"
             )
     return [*md, ""]
 
@@ -187,12 +200,12 @@ def against_oracle_markdown(runs: list[Run]) -> list[str]:
             status = "feasible" if row["feasible"] else f"policy_infeasible ({failure_words(row['oracle_failures'])})"
             md.append(
                 f"| {run.summary.task} | {run_label(run)} | {row['object']} | {_share(*row['oracle'])} | "
-                f"{_share(*row['estimator'])} | {_fmt(row['ratio'])} | {failure_words(row['failures'])} | {status} |"
+                f"{_share(*row['estimator'])} | {fmt_number(row['ratio'])} | {failure_words(row['failures'])} | {status} |"
             )
         (k, n), (ko, no) = total["estimator"], total["oracle"]
         left = ", ".join(total["infeasible"]) or "none"
         totals.append(
             f"- {run.summary.task}, {run_label(run)}: on the feasible objects {_share(k, n)} against the oracle's "
-            f"{_share(ko, no)} (ratio {_fmt(total['ratio'])}); policy_infeasible, left out: {left}"
+            f"{_share(ko, no)} (ratio {fmt_number(total['ratio'])}); policy_infeasible, left out: {left}"
         )
     return [*md, "", *totals, ""]

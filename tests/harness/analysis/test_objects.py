@@ -28,6 +28,7 @@ from harness.eval.records import SCHEMA_VERSION, EpisodeRecord, Run
 from harness.eval.rundir import load_run
 from harness.eval.summary import summarize_run
 from harness.metrics import ArticulationErrors, JointErrors, PartErrors
+from tests.harness.analysis.counting import wilson
 
 pytestmark = pytest.mark.unit
 
@@ -83,14 +84,6 @@ def _write_run(d: Path, records: list[EpisodeRecord], estimator: str = "oracle")
     return d
 
 
-def _wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
-    """The Wilson score interval by its closed form."""
-    p = k / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z / (1 + z * z / n) * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
-    return max(0.0, centre - half), min(1.0, centre + half)
-
-
 def _count(episodes: Path) -> dict[str, dict[str, Any]]:
     """Per object, from the raw JSON lines: episodes, successes, failures and target medians."""
     groups: dict[str, list[dict[str, Any]]] = {}
@@ -144,7 +137,7 @@ def test_the_per_object_table_agrees_with_a_count_from_the_records(tmp_path: Pat
             want = expected[name]
             n, k = want["episodes"], want["successes"]
             assert int(episodes) == n and float(success) == pytest.approx(k / n, abs=5e-4)
-            lo, hi = _wilson(k, n)
+            lo, hi = wilson(k, n)
             assert ci == f"{lo:.3f}-{hi:.3f}"
             cells = [] if failures == "-" else [x.rsplit(" ", 1) for x in failures.split(", ")]
             got = Counter({c: int(v) for c, v in cells})
