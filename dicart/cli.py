@@ -108,7 +108,7 @@ def _cmd_bench_dicart(args: argparse.Namespace) -> int:
 
 def _cmd_fit_mean_pose(args: argparse.Namespace) -> int:
     from dicart.data import load_dataset, uniform_layout
-    from harness.estimators.mean_pose import STATS_DIR, fit
+    from harness.estimators.mean_pose import fit
 
     d = uniform_layout(load_dataset(Path(args.data)), args.data)
     meta_path = Path(args.data) / "dataset.json"
@@ -118,7 +118,8 @@ def _cmd_fit_mean_pose(args: argparse.Namespace) -> int:
         return 2
     stats = fit(args.category, d["points"], d["poses"], d["extents"], d["axes"], d["pivots"], d["states"])
     stats["data"] = meta
-    out = Path(args.out) if args.out else STATS_DIR / f"{args.category}.json"
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(stats, indent=1) + "\n")
     print(f"wrote {out}: the means of {stats['samples']} samples")
     return 0
@@ -174,7 +175,10 @@ def register(subparsers: Any) -> None:
     p.add_argument("--category", required=True, choices=categories)
     p.add_argument("--data", required=True, help="gen-data directory of the train split")
     p.add_argument(
-        "--out", default=None, help="default: the shipped harness/estimators/mean_pose_stats/<category>.json"
+        "--out",
+        required=True,
+        help="statistics file to write (use it with --estimator mean-pose:stats=FILE; the shipped ones are "
+        "the category kit's, tasks/kits/mean_pose_stats/<category>.json)",
     )
     p.set_defaults(func=_cmd_fit_mean_pose)
     p = subparsers.add_parser("train", help="train DICArt on generated data (resumes from OUT/last.pt)")

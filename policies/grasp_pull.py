@@ -3,16 +3,10 @@
 The policy sees the estimated articulation (world frame), the goal and the robot's state, never
 ground truth. It plans a whole episode up front as joint-space segments solved with mink IK
 (:meth:`GraspPullPolicy.start`), then plays them one control step at a time
-(:meth:`GraspPullPolicy.act`):
-
-- **prismatic** (drawers): the handle is looked for in the observed points on the estimated
-  drawer's front (:mod:`policies.handles`); where none is seen, it is taken to be centred on the
-  +x face of the part's amodal box. Approach along the face normal from ``pregrasp_distance`` in 1 cm steps with the
-  gripper half open, close on the bar, pull along the estimated joint axis. The approach may
-  tilt downwards (0, 15, 30, 45 degrees, first that IK solves) and the hand may roll 180 deg.
-- **revolute** (laptop lids): the closed fingers touch the lid's inner face near its free edge
-  and push it along an arc about the estimated hinge (axis through its pivot) up to
-  ``lid_target_deg`` beyond which the task counts as done.
+(:meth:`GraspPullPolicy.act`). How it moves the target part is the *strategy* the category's kit
+names (:attr:`harness.contract.CategorySpec.strategy`; apeloop's own are in
+:mod:`policies.strategies`: a drawer's handle is grasped and pulled along the slide, a lid is
+pushed about its hinge), never a guess from the joint type.
 
 Each failed episode gets one of :data:`~policies.outcome.FAILURE_CLASSES`
 (:func:`policies.outcome.classify`).
@@ -27,13 +21,33 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from harness.contract import ArticulationEstimate, Goal, Observation, Outcome, Policy, PolicyError, RobotState
-from harness.contract.geometry import FloatArray, axis_angle_matrix, invert_pose, make_pose
-from policies.handles import find_handle
+from harness.contract import (
+    CATEGORIES,
+    ApeloopError,
+    ArticulationEstimate,
+    Goal,
+    Observation,
+    Outcome,
+    Policy,
+    PolicyError,
+    RobotState,
+)
+from harness.contract.geometry import FloatArray
 from policies.ik import PandaIk
 from policies.outcome import FAILURE_CLASSES, GRASP_MISS_GAP, classify
+from policies.strategies import GRIPPER_CLOSED, GRIPPER_HALF, GRIPPER_OPEN, Plan, Segment, Strategy
 
-GRIPPER_OPEN, GRIPPER_HALF, GRIPPER_CLOSED = 1.0, 0.4, -1.0  # normalised pd_joint_pos gripper actions
+__all__ = [
+    "FAILURE_CLASSES",
+    "GRIPPER_CLOSED",
+    "GRIPPER_HALF",
+    "GRIPPER_OPEN",
+    "GraspPullPolicy",
+    "Plan",
+    "PolicyConfig",
+    "Segment",
+]
+
 GRASP_HOLD_GAP = 0.003  # m: a gap above this after closing holds the handle
 
 
@@ -60,47 +74,6 @@ class PolicyConfig:
     ik_pos_tol: float = 2e-3
     ik_rot_tol: float = 3e-2
     look_for_handle: bool = True  # find the handle in the observed points (False: the box's face centre)
-
-
-@dataclasses.dataclass(frozen=True)
-class Segment:
-    """Hold one joint target for a number of control steps.
-
-    Attributes:
-        qpos_arm: (7,) arm joint targets, rad.
-        gripper: Normalised gripper action (-1 closed, 1 open).
-        steps: Control steps to hold it.
-        phase: ``approach``, ``grasp``, ``pull`` or ``release``.
-        tcp: (3,) planned TCP position in the world frame, metres.
-    """
-
-    qpos_arm: FloatArray
-    gripper: float
-    steps: int
-    phase: str
-    tcp: FloatArray
-
-
-@dataclasses.dataclass(frozen=True)
-class Plan:
-    """A planned episode: segments, the grasp point and the strategy's parameters."""
-
-    segments: tuple[Segment, ...]
-    grasp_point: FloatArray
-    strategy: str
-    tilt_deg: float
-    handle: dict[str, Any] = dataclasses.field(default_factory=dict)
-
-    def waypoints(self) -> FloatArray:
-        """(S, 3) planned TCP positions, world frame."""
-        return np.stack([s.tcp for s in self.segments])
-
-
-def _hold(
-    qs: Sequence[FloatArray], points: Sequence[FloatArray], gripper: float, steps: int, phase: str
-) -> list[Segment]:
-    """One segment per (joint target, planned TCP point), all with the same gripper and steps."""
-    return [Segment(q, gripper, steps, phase, p) for q, p in zip(qs, points, strict=True)]
 
 
 class GraspPullPolicy(Policy):
@@ -192,7 +165,14 @@ class GraspPullPolicy(Policy):
 
     # ------------------------------------------------------------------ planning
 
-    def _chain(self, q: FloatArray, base_inv: FloatArray, poses: Sequence[FloatArray]) -> list[FloatArray] | None:
+    @property
+    def observation(self) -> Observation | None:
+        """The episode's observation, where the strategy may look (None: look nowhere)."""
+        return self._observation
+
+    def chain(self, q: FloatArray, base_inv: FloatArray, poses: Sequence[FloatArray]) -> list[FloatArray] | None:
+        """IK for each of ``poses`` (world frame; ``base_inv`` maps them into the robot's base
+        frame) in turn, each from the last solution; None when one does not converge."""
         qs = []
         for pose in poses:
             r = self.ik.solve(
@@ -218,90 +198,15 @@ class GraspPullPolicy(Policy):
         Raises:
             PolicyError: no IK solution for any approach the strategy allows.
         """
-        joint = estimate.joint_of(target_part)
-        if joint.type == "prismatic":
-            return self._plan_pull(estimate, target_part, qpos_arm, robot_base)
-        return self._plan_push_arc(estimate, target_part, qpos_arm, robot_base)
+        return self.strategy(estimate.category)(self, estimate, target_part, qpos_arm, robot_base)
 
-    def _plan_pull(self, est: ArticulationEstimate, target: str, q0: FloatArray, base: FloatArray) -> Plan:
-        c = self.config
-        part, joint = est.part(target), est.joint_of(target)
-        n = part.pose[:3, 0]
-        front = part.pose[:3, 3] + n * part.extents[0]
-        obs = self._observation if c.look_for_handle else None
-        seen = None if obs is None else find_handle(obs.world_points(), part.pose, part.extents)
-        grasp = (front if seen is None else seen.grasp) - n * c.handle_depth
-        handle: dict[str, Any] = {}
-        if c.look_for_handle:
-            handle = {"seen": seen is not None, "points": 0 if seen is None else seen.points}
-            if seen is not None:
-                handle["moved_from_face_centre_m"] = float(np.linalg.norm(seen.grasp - front))
-        up = np.array([0.0, 0.0, 1.0])
-        base_inv = invert_pose(base)
-        n_pull = round(c.pull_distance / c.pull_step)
-        for tilt in c.tilts_deg:
-            a = np.deg2rad(tilt)
-            z = -n * np.cos(a) - up * np.sin(a)
-            for flip in (1.0, -1.0):
-                y = -(up * np.cos(a) - n * np.sin(a)) * flip
-                rot = np.stack([np.cross(y, z), y, z], axis=1)
-                approach = [grasp - z * c.pregrasp_distance] + [grasp - z * 0.01 * k for k in range(8, -1, -1)]
-                pull = [grasp + joint.axis * c.pull_step * k for k in range(1, n_pull + 1)]
-                points = approach + pull
-                qs = self._chain(q0, base_inv, [make_pose(rot, p) for p in points])
-                if qs is None:
-                    continue
-                segs = _hold(qs[:1], points[:1], GRIPPER_HALF, c.settle_steps, "approach")
-                segs += _hold(qs[1:9], points[1:9], GRIPPER_HALF, c.approach_steps, "approach")
-                segs += _hold(qs[9:10], points[9:10], GRIPPER_HALF, 5, "approach")
-                segs += _hold(qs[9:10], points[9:10], GRIPPER_CLOSED, c.close_steps, "grasp")
-                segs += _hold(qs[10:], pull, GRIPPER_CLOSED, c.pull_steps, "pull")
-                return Plan(tuple(segs), grasp, "pull", tilt, handle)
-        raise PolicyError(
-            f"no IK solution to grasp {target!r} at {np.round(grasp, 3).tolist()} for tilts {c.tilts_deg}",
-            failure="no_ik_solution",
-        )
-
-    def _plan_push_arc(self, est: ArticulationEstimate, target: str, q0: FloatArray, base: FloatArray) -> Plan:
-        c = self.config
-        part, joint, root = est.part(target), est.joint_of(target), est.parts[0]
-        xl, zl = part.pose[:3, 0], part.pose[:3, 2]
-        contact = (
-            part.pose[:3, 3]
-            + xl * (part.extents[0] - c.lid_contact_below_edge)
-            - zl * (part.extents[2] + c.lid_contact_gap)
-        )
-        away = -root.pose[:3, 0]
-        away = away - joint.axis * (away @ joint.axis)
-        away /= np.linalg.norm(away)
-        a = np.deg2rad(c.lid_tilt_deg)
-        z = away * np.cos(a) - np.array([0.0, 0.0, 1.0]) * np.sin(a)
-        z /= np.linalg.norm(z)
-        sweep = np.deg2rad(c.lid_target_deg) - joint.state
-        if sweep <= 0:
-            sweep = np.deg2rad(c.arc_step_deg)
-        n_arc = int(np.ceil(np.rad2deg(sweep) / c.arc_step_deg))
-        lead = np.deg2rad(c.lid_overshoot_deg)
-        arc = [
-            joint.pivot + axis_angle_matrix(joint.axis, sweep * k / n_arc + lead) @ (contact - joint.pivot)
-            for k in range(1, n_arc + 1)
-        ]
-        n_pre = round(c.lid_pre_distance / 0.01)
-        approach = [contact - z * 0.01 * k for k in range(n_pre, -1, -1)]
-        base_inv = invert_pose(base)
-        for flip in (1.0, -1.0):
-            y = np.cross(z, joint.axis) * flip
-            y /= np.linalg.norm(y)
-            rot = np.stack([np.cross(y, z), y, z], axis=1)
-            points = approach + arc
-            qs = self._chain(q0, base_inv, [make_pose(rot, p) for p in points])
-            if qs is None:
-                continue
-            segs = _hold(qs[:1], points[:1], GRIPPER_CLOSED, c.settle_steps, "approach")
-            segs += _hold(qs[1 : n_pre + 1], points[1 : n_pre + 1], GRIPPER_CLOSED, c.approach_steps, "approach")
-            segs += _hold(qs[n_pre + 1 :], arc, GRIPPER_CLOSED, c.pull_steps, "pull")
-            return Plan(tuple(segs), contact, "push_arc", c.lid_tilt_deg)
-        raise PolicyError(
-            f"no IK solution to push {target!r} at {np.round(contact, 3).tolist()} along its arc",
-            failure="no_ik_solution",
-        )
+    @staticmethod
+    def strategy(category: str) -> Strategy:
+        """The manipulation strategy the category's kit names; a :class:`PolicyError` saying
+        why when there is none to use."""
+        try:
+            return CATEGORIES.get(category).load("strategy")  # type: ignore[no-any-return]
+        except ApeloopError as exc:
+            raise PolicyError(
+                f"grasp-pull has no strategy for a {category!r}: {exc}", failure="no_ik_solution"
+            ) from exc

@@ -62,7 +62,7 @@ CASES = [
     ),
     (
         "reach limit raised",
-        "tasks/assets/sizing.py",
+        "tasks/assets/import_rules.py",
         "DRAWER_REACH = 0.60",
         "DRAWER_REACH = 0.70",
         "tests/tasks/assets/test_partnet.py",

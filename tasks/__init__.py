@@ -20,8 +20,8 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-from harness.contract.categories import DRAWER, LAPTOP
 from tasks.errors import TaskError
+from tasks.kits import DRAWER, LAPTOP
 
 if TYPE_CHECKING:
     from tasks.base import ArticulatedTaskEnv

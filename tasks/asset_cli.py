@@ -15,9 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from tasks.assets.partnet import read_semantics
+from tasks.assets.partnet import importable, read_semantics
 from tasks.assets.real_split import VAL_SHARE, split_collection
-from tasks.assets.sizing import SIZES
 from tasks.assets.urdf import MAPPING_FILE, UrdfAsset
 from tasks.errors import TaskError
 
@@ -60,8 +59,9 @@ def describe(asset: UrdfAsset, directory: str | Path) -> list[str]:
         lines.append(line)
     if asset.kept_closed:
         lines.append("  kept closed: " + ", ".join(f"{link} ({label(link)})" for link in asset.kept_closed))
-    if asset.category in SIZES:  # a scale typed by hand can make a toy or a giant of it
-        measure, axis, (real_lo, real_hi) = SIZES[asset.category]
+    rules = importable().get(asset.category)
+    if rules is not None:  # a scale typed by hand can make a toy or a giant of it
+        measure, axis, (real_lo, real_hi) = rules[1].size
         size_lo, size_hi = (2 * asset.extents[root][axis] * s / asset.scale for s in (lo, hi))
         if size_lo < 0.8 * real_lo or size_hi > 1.25 * real_hi:
             lines.append(

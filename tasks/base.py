@@ -1,8 +1,9 @@
 """The shared machinery of apeloop's articulated-object tasks.
 
 :class:`ArticulatedTaskEnv` puts a Panda on a table in front of one articulated object, seen by
-one depth camera (:mod:`tasks.sensing`). Subclasses name the category, draw the joint states and
-the target part, and define success. Every random choice comes from the episode seed: the
+one depth camera (:mod:`tasks.sensing`). Subclasses name the category, draw the object's pose, the joint
+states and the target part, and give the options of the category's success rule
+(:mod:`tasks.truth`). Every random choice comes from the episode seed: the
 instance (from a split), its pose on the table, its joint states, the camera jitter and the
 target part.
 
@@ -25,20 +26,21 @@ from mani_skill.sensors.camera import CameraConfig
 from mani_skill.utils import sapien_utils
 from mani_skill.utils.structs.types import SimConfig
 
-from harness.contract import VIEWPOINTS, ArticulationEstimate, CategorySpec, Goal, Joint, Observation, Part, RobotState
+from harness.contract import VIEWPOINTS, CategorySpec, Goal, Observation, RobotState
 from harness.contract.geometry import FloatArray, invert_pose, pose_from_wxyz
 from tasks.assets.asset import Asset, ProceduralAsset
-from tasks.assets.build import to_sapien_pose, world_pose
+from tasks.assets.build import to_sapien_pose
 from tasks.assets.collection import load_user_assets
 from tasks.assets.splits import make_instance, split_size
 from tasks.assets.urdf import UrdfAsset
 from tasks.errors import TaskError
 from tasks.noise import make_depth_noise
-from tasks.placement import beyond_limits, centre_on_part, episode_instance, episode_object, seeded_rng
+from tasks.placement import centre_on_part, episode_instance, episode_object, seeded_rng
 from tasks.points import DEFAULT_POINTS, object_points, visible_ratios
 from tasks.resting import rest_on_table
 from tasks.sensing import CAMERA, CameraTaskEnv, Capture, has_cuda
 from tasks.success import progress as joint_progress
+from tasks.truth import Evaluation
 from tasks.viewpoints import WIDE_VIEWPOINT, CameraRig
 
 # The Panda stands on a pedestal 0.35 m below the table top, just off the table's near edge:
@@ -51,7 +53,7 @@ TABLE_CENTRE_X = 0.175  # the table spans x in [-0.45, 0.8]; the robot stands of
 OBSERVATION_STREAM = 17  # the episode-seed stream that resamples the estimator's point cloud
 
 
-class ArticulatedTaskEnv(CameraTaskEnv):
+class ArticulatedTaskEnv(Evaluation, CameraTaskEnv):
     """Base class; see :class:`tasks.open_drawer.OpenDrawerEnv` for a task card.
 
     Args:
@@ -295,41 +297,6 @@ class ArticulatedTaskEnv(CameraTaskEnv):
         assert self._robot_base is not None
         return RobotState(qpos, tcp, self._robot_base)
 
-    def _ground_truth_arrays(self) -> dict[str, np.ndarray]:
-        """The ground truth as plain arrays, world frame: ``poses`` (P, 4, 4) of the parts, and
-        ``axes``, ``pivots`` (J, 3) and ``states`` (J,) of the child joints, in part order.
-
-        Read with no checks: :meth:`evaluate` puts it in ``info`` at every control step. On the
-        CPU simulation the poses come straight from PhysX (two orders of magnitude cheaper than
-        ManiSkill's batched wrappers).
-        """
-        cpu = not self.gpu_sim_enabled
-        names = self.asset.part_names
-        links = [self.object.links_map[self.asset.part_links[n]] for n in names]
-        active = self.object.active_joints
-        joints = [active[self._joint_index[n]] for n in names[1:]]
-        link_poses = [link._objs[0].entity_pose if cpu else link.pose for link in links]
-        joint_poses = [j._objs[0].get_global_pose() if cpu else j.get_global_pose() for j in joints]
-        poses = np.stack([world_pose(t) @ self.asset.part_offsets[n] for t, n in zip(link_poses, names, strict=True)])
-        frames = np.stack([world_pose(t) for t in joint_poses]).reshape(-1, 4, 4)
-        states = self.joint_states()[[self._joint_index[n] for n in names[1:]]]
-        return {"poses": poses, "axes": frames[:, :3, 0], "pivots": frames[:, :3, 3], "states": states}
-
-    def ground_truth(self) -> ArticulationEstimate:
-        """Ground-truth articulation, world frame (privileged: the harness decides who sees it)."""
-        gt = self._ground_truth_arrays()
-        names = self.asset.part_names
-        parts = tuple(Part(n, gt["poses"][k], self.asset.extents[n]) for k, n in enumerate(names))
-        joints = []
-        active = self.object.active_joints
-        for k, name in enumerate(names[1:]):
-            i = self._joint_index[name]
-            kind = "revolute" if "revolute" in str(active[i].type[0]) else "prismatic"
-            joints.append(
-                Joint(names[0], name, kind, gt["axes"][k], gt["pivots"][k], float(gt["states"][k]), self._limits[i])  # type: ignore[arg-type]
-            )
-        return ArticulationEstimate(self.category.name, parts, tuple(joints))
-
     # ------------------------------------------------------------------ sensing
     def _part_entities(self) -> list[sapien.Entity]:
         return [self.object.links_map[self.asset.part_links[n]]._objs[0].entity for n in self.asset.part_names]
@@ -373,28 +340,3 @@ class ArticulatedTaskEnv(CameraTaskEnv):
 
     def _get_obs_extra(self, info: dict[str, Any]) -> dict[str, torch.Tensor]:
         return {"tcp_pose": self.agent.tcp.pose.raw_pose}
-
-    # ------------------------------------------------------------------ evaluation
-    def _info_arrays(self) -> dict[str, torch.Tensor]:
-        gt = self._ground_truth_arrays()
-        return {
-            "gt_part_poses": torch.from_numpy(gt["poses"][None]),
-            "gt_part_extents": torch.from_numpy(np.stack([self.asset.extents[n] for n in self.asset.part_names])[None]),
-            "gt_joint_axes": torch.from_numpy(gt["axes"][None].copy()),
-            "gt_joint_pivots": torch.from_numpy(gt["pivots"][None].copy()),
-            "gt_joint_states": torch.from_numpy(gt["states"][None]),
-            "target_index": torch.tensor([self.asset.part_names.index(self.target_part)]),
-            "progress": torch.tensor([self.progress()]),
-            "unstable": torch.tensor([self.unstable()]),
-        }
-
-    def unstable(self) -> bool:
-        """The simulation blew up: a joint state not finite or past its limits (see
-        :func:`tasks.placement.beyond_limits`). The episode then fails as ``sim_unstable``."""
-        return beyond_limits(self.joint_states(), self._limits)
-
-    def compute_dense_reward(self, obs: Any, action: torch.Tensor, info: dict[str, Any]) -> torch.Tensor:
-        return info["progress"].to(torch.float32)
-
-    def compute_normalized_dense_reward(self, obs: Any, action: torch.Tensor, info: dict[str, Any]) -> torch.Tensor:
-        return self.compute_dense_reward(obs, action, info) / self.success_amount

@@ -5,14 +5,12 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import torch
 from mani_skill.utils.registration import register_env
 
-from harness.contract import DRAWER
 from harness.contract.geometry import FloatArray
 from tasks.base import ArticulatedTaskEnv
+from tasks.kits import DRAWER
 from tasks.placement import table_pose
-from tasks.success import slide_success
 from tasks.viewpoints import CameraRig
 
 
@@ -85,20 +83,5 @@ class OpenDrawerEnv(ArticulatedTaskEnv):
     def _sample_target(self, rng: np.random.Generator) -> str:
         return str(self.asset.part_names[1 + int(rng.integers(len(self.asset.part_names) - 1))])
 
-    def evaluate(self) -> dict[str, torch.Tensor]:
-        info = self._info_arrays()
-        unstable = bool(info["unstable"][0])  # a blow-up is never a success
-        success, other_motion = slide_success(
-            self.joint_states(),
-            self._initial_state,
-            self._joint_index[self.target_part],
-            self.success_amount,
-            self.other_tolerance,
-            unstable,
-        )
-        return {
-            "success": torch.tensor([success]),
-            "fail": torch.tensor([unstable]),
-            "other_motion": torch.tensor([other_motion]),
-            **info,
-        }
+    def success_options(self) -> dict[str, float]:
+        return {"other_tolerance": self.other_tolerance}

@@ -6,16 +6,14 @@ import os
 from typing import Any
 
 import numpy as np
-import torch
 from mani_skill.utils.registration import register_env
 
-from harness.contract import LAPTOP
 from harness.contract.geometry import FloatArray
 from tasks.assets.collection import load_user_assets
 from tasks.base import ArticulatedTaskEnv
 from tasks.errors import TaskError
+from tasks.kits import LAPTOP
 from tasks.placement import table_pose
-from tasks.success import angle_success
 from tasks.viewpoints import CameraRig
 
 DEFAULT_SHARE = 0.9
@@ -110,14 +108,3 @@ class OpenLaptopEnv(ArticulatedTaskEnv):
 
     def _sample_target(self, rng: np.random.Generator) -> str:
         return "lid"
-
-    def evaluate(self) -> dict[str, torch.Tensor]:
-        angle = float(self.joint_states()[self._joint_index["lid"]])
-        info = self._info_arrays()
-        unstable = bool(info["unstable"][0])  # a blow-up is never a success
-        return {
-            "success": torch.tensor([angle_success(angle, self.success_amount, unstable)]),
-            "fail": torch.tensor([unstable]),
-            "lid_angle": torch.tensor([angle]),
-            **info,
-        }

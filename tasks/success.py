@@ -6,6 +6,8 @@ rules themselves are tested (and mutation-tested) without a simulator.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
+
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -31,3 +33,27 @@ def angle_success(angle: float, amount: float, unstable: bool) -> bool:
     """A hinge at ``angle`` (rad from closed) counts as opened when it reaches ``amount`` and the
     simulation did not blow up."""
     return bool(angle >= amount and not unstable)
+
+
+SuccessRule = Callable[[ArrayLike, ArrayLike, int, float, bool, Mapping[str, float]], tuple[bool, dict[str, float]]]
+"""What a category kit's ``success`` names: ``rule(states, initial, index, amount, unstable,
+options) -> (success, extra info values)``, over every joint's state (0 = closed) now and at the
+start, the target joint's index, the opening that counts and the task's own options."""
+
+
+def slide_rule(
+    states: ArrayLike, initial: ArrayLike, index: int, amount: float, unstable: bool, options: Mapping[str, float]
+) -> tuple[bool, dict[str, float]]:
+    """The drawer kit's rule: :func:`slide_success` with the task's ``other_tolerance``; the
+    extra value is ``other_motion``."""
+    ok, other = slide_success(states, initial, index, amount, float(options["other_tolerance"]), unstable)
+    return ok, {"other_motion": other}
+
+
+def lid_rule(
+    states: ArrayLike, initial: ArrayLike, index: int, amount: float, unstable: bool, options: Mapping[str, float]
+) -> tuple[bool, dict[str, float]]:
+    """The laptop kit's rule: :func:`angle_success` on the lid's angle from closed, which is
+    the extra value ``lid_angle``."""
+    angle = float(np.asarray(states, dtype=np.float64)[index])
+    return angle_success(angle, amount, unstable), {"lid_angle": angle}

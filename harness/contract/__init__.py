@@ -1,7 +1,7 @@
 """The data contract every apeloop package speaks: numpy and scipy only, no import of any other
 apeloop package. See :mod:`harness.contract.types` for the frames and units."""
 
-from harness.contract.categories import DRAWER, LAPTOP, VIEWPOINTS, CategorySpec
+from harness.contract.categories import VIEWPOINTS, CategorySpec
 from harness.contract.errors import ApeloopError, ContractError
 from harness.contract.estimator import Estimator, EstimatorError
 from harness.contract.policy import Outcome, Policy, PolicyError
@@ -30,10 +30,8 @@ from harness.contract.types import (
 __all__ = [
     "CATEGORIES",
     "COMMANDS",
-    "DRAWER",
     "ESTIMATORS",
     "JOINT_TYPES",
-    "LAPTOP",
     "POLICIES",
     "STEP_KEYS",
     "TASKS",

@@ -1,5 +1,18 @@
 """Categories: the facts about an object category that tasks, estimators, policies, training
-and reports all read from one place.
+and reports all read from one place, and its *kit*: where the code that is particular to the
+category lives.
+
+A category is one :class:`CategorySpec`, named by one entry point of the group
+``apeloop.categories`` (apeloop's own: ``tasks.kits.drawer:DRAWER``, ``tasks.kits.laptop:LAPTOP``).
+Besides the facts (parts, joint type and limits, the success amount) it names, as
+``"module:attr"`` references imported only when a layer needs them (so this module stays a leaf
+and an estimator's process never imports the simulator):
+
+- ``generators``: the procedural instances, per split family (:mod:`tasks.assets.splits`);
+- ``importer``: the PartNet-Mobility importer's rules (:class:`tasks.assets.import_rules.ImportRules`);
+- ``success``: the success rule the task's ``evaluate`` applies (:mod:`tasks.success`);
+- ``strategy``: how the grasp-and-pull policy manipulates the target part (:mod:`policies.strategies`);
+- ``mean_pose``: the ``mean-pose`` estimator's statistics file (a package resource).
 
 Part naming and ordering rules: ``docs/parts.md`` (the one place they are written down). In
 short: the parent (root) part comes first, then its children in the category's order; an object
@@ -11,8 +24,11 @@ closed and grow as the part opens.
 from __future__ import annotations
 
 import dataclasses
-
-import numpy as np
+import importlib
+import importlib.resources
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
 
 from harness.contract.errors import ContractError
 from harness.contract.types import JOINT_TYPES, JointType
@@ -34,6 +50,18 @@ class CategorySpec:
         success_rule: The task's success condition, in words (for reports and docs).
         min_children: The fewest children an object of the category has (default: all of
             ``parts[1:]``, a fixed layout).
+        strategy: ``"module:attr"`` of the policy's manipulation strategy for the target part
+            (``policies.strategies:pull_handle``).
+        success: ``"module:attr"`` of the success rule (``tasks.success:slide_rule``): called
+            as ``rule(states, initial, index, amount, unstable, options)`` and returning
+            (success, extra info values).
+        generators: Per split family (``""``: the classic splits, ``varied``...), the seed salt
+            and ``"module:attr"`` of the generator ``generate(rng, instance_id)``; the classic
+            family's salt is the category's (see :mod:`tasks.assets.splits`). Empty: no
+            procedural instances (user assets only).
+        importer: ``"module:attr"`` of the PartNet-Mobility importer's rules, or None (the
+            importer does not take the category).
+        mean_pose: ``"package:relative/path"`` of the shipped ``mean-pose`` statistics, or None.
     """
 
     name: str
@@ -44,6 +72,11 @@ class CategorySpec:
     success_amount: float
     success_rule: str
     min_children: int | None = None
+    strategy: str = ""
+    success: str = ""
+    generators: Mapping[str, tuple[int, str]] = dataclasses.field(default_factory=dict, hash=False, compare=False)
+    importer: str | None = None
+    mean_pose: str | None = None
 
     def __post_init__(self) -> None:
         if len(self.parts) < 2 or len(set(self.parts)) != len(self.parts):
@@ -60,6 +93,34 @@ class CategorySpec:
             raise ContractError(
                 f"category {self.name!r}: min_children must be within [1, {len(self.children)}], got {self.min_children}"
             )
+
+    def load(self, field: str) -> Any:
+        """Import what the kit's reference ``field`` (``strategy``, ``success``, ``importer``)
+        names; :class:`ContractError` saying which category and reference when it cannot."""
+        ref = getattr(self, field)
+        if not ref:
+            raise ContractError(f"category {self.name!r} names no {field}")
+        return load_reference(ref, f"category {self.name!r}: {field}")
+
+    def generator(self, family: str = "") -> tuple[int, Any]:
+        """(seed salt, generator function) of a split family (``""``: the classic splits)."""
+        if family not in self.generators:
+            raise ContractError(
+                f"category {self.name!r} has no {family or 'procedural'!r} instances; its families: "
+                f"{sorted(self.generators) or 'none'}"
+            )
+        salt, ref = self.generators[family]
+        return salt, load_reference(ref, f"category {self.name!r}: generator {family!r}")
+
+    def mean_pose_path(self) -> Path | None:
+        """The shipped ``mean-pose`` statistics file of the category, or None."""
+        if not self.mean_pose:
+            return None
+        package, _, rel = self.mean_pose.partition(":")
+        try:
+            return Path(str(importlib.resources.files(package) / rel))
+        except (ImportError, TypeError) as exc:
+            raise ContractError(f"category {self.name!r}: mean_pose {self.mean_pose!r}: {exc}") from exc
 
     @property
     def child_counts(self) -> range:
@@ -100,32 +161,16 @@ class CategorySpec:
         return None
 
 
-DRAWER = CategorySpec(
-    name="drawer",
-    task_id="OpenDrawer-v2",
-    parts=("body", "drawer_0", "drawer_1", "drawer_2", "drawer_3"),
-    joint_type="prismatic",
-    joint_limits=(0.0, 0.4),
-    success_amount=0.15,
-    success_rule="the target drawer moved out by >= 0.15 m and no other drawer by more than 0.02 m",
-    min_children=1,
-)
-"""A cabinet body with one to four drawers, sliding along the body's +x, named top to bottom, then
-left to right as seen from the front (``docs/parts.md``); doors and other movable parts are
-kept closed and are not parts."""
-
-LAPTOP = CategorySpec(
-    name="laptop",
-    task_id="OpenLaptop-v2",
-    parts=("base", "lid"),
-    joint_type="revolute",
-    joint_limits=(0.0, float(np.deg2rad(150.0))),
-    success_amount=float(np.deg2rad(110.0)),
-    success_rule="the lid angle reached >= 110 degrees",
-)
-"""A laptop base and its lid on a hinge along the base's back edge; 0 rad = closed."""
-
 VIEWPOINTS = ("rig", "wide")
 """Camera presets of apeloop's tasks (``viewpoint=``): ``rig``, a camera fixed to the robot's table
 (the closed-loop default), and ``wide``, viewpoints drawn around the object (for estimator
 benchmarks); one list for the tasks and the harness's run configuration."""
+
+
+def load_reference(ref: str, what: str) -> Any:
+    """The object a ``"module:attr"`` reference names; :class:`ContractError` naming ``what``."""
+    module, _, attr = ref.partition(":")
+    try:
+        return getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError, ValueError) as exc:
+        raise ContractError(f"{what}: cannot import {ref!r}: {exc}") from exc

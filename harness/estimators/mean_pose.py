@@ -4,7 +4,8 @@ It ignores the observation but for the centroid of its points: every part gets t
 mean camera-frame rotation and mean extents, placed at the centroid plus the mean offset of
 that part from the centroid; every joint the mean axis, pivot offset and state. The means come
 from a category's training split (``apeloop fit-mean-pose``, which reads the samples that
-``apeloop gen-data`` writes) and ship as JSON in ``harness/estimators/mean_pose_stats/``.
+``apeloop gen-data`` writes); each category's kit ships its own as JSON
+(:meth:`~harness.contract.CategorySpec.mean_pose_path`), and ``mean-pose:stats=FILE`` takes any.
 
 Rotations are averaged by the chordal L2 mean (the projection of their sum onto SO(3)), axes as
 unit vectors (their normalised sum), everything else arithmetically.
@@ -29,9 +30,6 @@ from harness.contract import (
     RegistryError,
 )
 from harness.contract.geometry import chordal_mean, make_pose
-
-STATS_DIR = Path(__file__).parent / "mean_pose_stats"
-"""The shipped statistics, ``<category>.json``."""
 
 
 def fit(
@@ -85,8 +83,8 @@ class MeanPoseEstimator(Estimator):
     """The category's mean pose at the observed centroid (see the module docstring).
 
     Args:
-        stats: A statistics file of :func:`fit` (JSON); default the shipped
-            ``mean_pose_stats/<category>.json``.
+        stats: A statistics file of :func:`fit` (JSON); default the one the category's kit
+            ships.
 
     Raises:
         EstimatorError: (in :meth:`prepare` or :meth:`estimate`) an unknown category, a missing
@@ -107,7 +105,12 @@ class MeanPoseEstimator(Estimator):
             spec = CATEGORIES.get(category)
         except RegistryError as exc:
             raise EstimatorError(f"mean-pose: {exc}") from exc
-        path = Path(self.stats) if self.stats else STATS_DIR / f"{category}.json"
+        path = Path(self.stats) if self.stats else spec.mean_pose_path()
+        if path is None:
+            raise EstimatorError(
+                f"mean-pose: the {category!r} kit ships no statistics; write them with "
+                f"`apeloop fit-mean-pose --category {category} --out FILE` and pass mean-pose:stats=FILE"
+            )
         try:
             stats = json.loads(path.read_text())
             ok = (

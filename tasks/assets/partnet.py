@@ -5,13 +5,15 @@
 :mod:`tasks.assets.urdf` loads. The rules, for any object of the format (the geometry they
 rest on: :mod:`tasks.assets.partnet_geometry`):
 
-- **Category**: ``meta.json``'s ``model_cat`` through :data:`MODEL_CATEGORIES` (``Laptop`` ->
-  laptop, ``StorageFurniture`` and ``Table`` -> drawer), or the caller's override.
+- **Category**: ``meta.json``'s ``model_cat`` through the categories' importer rules
+  (:func:`model_categories`: ``Laptop`` -> laptop, ``StorageFurniture`` and ``Table`` -> drawer),
+  or the caller's override. Every rule below that is particular to a category is its kit's
+  (:class:`tasks.assets.import_rules.ImportRules`); this module names no category.
 - **Meshes**: a mesh file with no vertices is dropped with a warning (:mod:`tasks.assets.mesh_files`).
 - **Parts** are rigid pieces: a link with every link fixed to it (a drawer whose handle is its
   own link is one part); a part's label is any of its links' ``semantics.txt`` labels.
 - **Target parts**: laptop: the one revolute (or continuous) hinge whose part is labelled a
-  screen (:data:`TARGET_LABELS`); drawer: every prismatic part labelled ``drawer``.
+  screen; drawer: every prismatic part labelled ``drawer`` (the rules' ``target_labels``).
 - **Root part**: the highest link with geometry in the rigid piece the targets hang from
   (``free laptop_base``, ``heavy furniture_body``; below PartNet-Mobility's empty ``base``).
 - **Kept closed**: every other movable link (doors, sliding doors, a second screen...): welded
@@ -32,7 +34,7 @@ rest on: :mod:`tasks.assets.partnet_geometry`):
 - **Drawer order**: top to bottom, then left to right as seen from the front (ascending
   canonical y); drawers whose centres lie within half a drawer's height form one row.
 - **Scale**: a range that makes the object as large as real ones (:mod:`tasks.assets.sizing`).
-- **Joint dynamics**: :data:`~tasks.assets.sizing.JOINT_DYNAMICS` for every target (the dataset's joints have none).
+- **Joint dynamics**: the rules' ``dynamics`` for every target (the dataset's joints have none).
 - **Handles**: the meshes of a target's part that the dataset names ``handle``
   (:mod:`tasks.assets.partnet_handles`).
 """
@@ -46,20 +48,41 @@ from typing import Any
 
 import numpy as np
 
+from harness.contract import CATEGORIES, ApeloopError, CategorySpec
 from tasks.assets import partnet_geometry as g
+from tasks.assets.import_rules import ImportRules
 from tasks.assets.mesh_files import drop_empty_meshes
-from tasks.assets.partnet_handles import handle_groups, handle_ids, handles
-from tasks.assets.sizing import FREE_HINGE_OPENING, JOINT_DYNAMICS, SIZES, scale_range
+from tasks.assets.partnet_handles import handle_ids, handles
+from tasks.assets.sizing import FREE_HINGE_OPENING, scale_range
 from tasks.assets.urdf import MAPPING_FILE, UrdfError, asset_from_spec, missing_meshes
 from tasks.assets.urdf_tree import MOVABLE, Joint, UrdfTree
 from tasks.errors import TaskError
 
-MODEL_CATEGORIES: dict[str, str] = {"Laptop": "laptop", "StorageFurniture": "drawer", "Table": "drawer"}
-"""``meta.json`` ``model_cat`` -> apeloop category (a ``Table`` is a desk or table with a drawer: one
-without is refused for having no drawer)."""
-TARGET_LABELS: dict[str, tuple[str, ...]] = {"laptop": ("screen", "lid", "display"), "drawer": ("drawer",)}
-TARGET_JOINTS: dict[str, tuple[str, ...]] = {"laptop": ("revolute", "continuous"), "drawer": ("prismatic",)}
-ROOT_PART: dict[str, str] = {"laptop": "base", "drawer": "body"}
+
+def importable() -> dict[str, tuple[CategorySpec, ImportRules]]:
+    """The registered categories the importer takes (their kits name importer rules)."""
+    out = {}
+    for name in CATEGORIES.names():
+        try:
+            spec = CATEGORIES.get(name)
+            if spec.importer:
+                out[name] = (spec, spec.load("importer"))
+        except ApeloopError:
+            continue  # a broken plugin category: `apeloop list categories` says why
+    return out
+
+
+def model_categories() -> dict[str, str]:
+    """``meta.json`` ``model_cat`` -> apeloop category, from the importer rules (a ``Table`` is a
+    desk or table with a drawer: one without is refused for having no drawer)."""
+    return {m: name for name, (_, rules) in importable().items() for m in rules.model_cats}
+
+
+def _rules(category: str) -> tuple[CategorySpec, ImportRules]:
+    known = importable()
+    if category not in known:
+        raise TaskError(f"unknown category {category!r}; accepted: {', '.join(sorted(known))}")
+    return known[category]
 
 
 def read_semantics(path: Path) -> dict[str, tuple[str, str]]:
@@ -102,22 +125,22 @@ def _check_object_dir(d: Path) -> None:
 
 def read_category(d: Path, category: str | None) -> str:
     """The apeloop category: ``category`` if given, else from ``meta.json``'s ``model_cat``."""
-    accepted = ", ".join(f"{k} ({v})" for k, v in MODEL_CATEGORIES.items())
+    cats = model_categories()
+    accepted = ", ".join(f"{k} ({v})" for k, v in sorted(cats.items()))
     if category is not None:
-        if category not in SIZES:
-            raise TaskError(f"unknown category {category!r}; accepted: {', '.join(sorted(SIZES))}")
+        _rules(category)
         return category
     meta = d / "meta.json"
     try:
         model_cat = json.loads(meta.read_text())["model_cat"]
     except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
-        raise UrdfError(f"{meta}: cannot read model_cat ({exc}); pass --category ({', '.join(SIZES)})") from exc
-    if model_cat not in MODEL_CATEGORIES:
+        raise UrdfError(f"{meta}: cannot read model_cat ({exc}); pass --category ({', '.join(importable())})") from exc
+    if model_cat not in cats:
         raise UrdfError(
             f"{meta}: model_cat {model_cat!r} is not a category apeloop imports; accepted: {accepted} "
             "(or pass --category to treat it as one)"
         )
-    return MODEL_CATEGORIES[model_cat]
+    return cats[model_cat]
 
 
 def _labels(tree: UrdfTree, semantics: dict[str, tuple[str, str]], link: str) -> list[str]:
@@ -126,45 +149,29 @@ def _labels(tree: UrdfTree, semantics: dict[str, tuple[str, str]], link: str) ->
 
 
 def _targets(cat: str, tree: UrdfTree, semantics: dict[str, tuple[str, str]], where: Path) -> list[Joint]:
-    """The joints of the target parts; refused, saying what the object has, when there are none."""
+    """The joints of the target parts; refused, saying what the object has, when there are none
+    (or several, for a category of one movable part)."""
+    spec, rules = _rules(cat)
     movable = [j for j in tree.joints.values() if j.type in MOVABLE]
     labelled = [
-        j for j in movable if any(w in lab for lab in _labels(tree, semantics, j.child) for w in TARGET_LABELS[cat])
+        j for j in movable if any(w in lab for lab in _labels(tree, semantics, j.child) for w in rules.target_labels)
     ]
-    targets = [j for j in labelled if j.type in TARGET_JOINTS[cat]]
-    if targets and (cat == "drawer" or len(targets) == 1):
+    targets = [j for j in labelled if j.type in rules.target_joints]
+    single = len(spec.children) == 1
+    if targets and (not single or len(targets) == 1):
         return targets
     found = ", ".join(f"{j.child} ({' '.join(semantics.get(j.child, ('?', '?')))}, {j.type})" for j in movable)
-    kind, label = " or ".join(TARGET_JOINTS[cat]), " or ".join(TARGET_LABELS[cat])
-    if cat == "laptop" and targets:
-        problem = f"a laptop has one {kind} hinge labelled {label}, this object {len(targets)}"
-    elif cat == "laptop":
-        problem = f"a laptop needs one {kind} hinge labelled {label}; this object has none"
+    kind, label = " or ".join(rules.target_joints), " or ".join(rules.target_labels)
+    word = "hinge" if spec.joint_type == "revolute" else "link"
+    if single and targets:
+        problem = f"a {cat} has one {kind} {word} labelled {label}, this object {len(targets)}"
+    elif single:
+        problem = f"a {cat} needs one {kind} {word} labelled {label}; this object has none"
     else:
-        problem = (
-            f"a drawer needs at least one {kind} link labelled {label}; this object has none, so OpenDrawer-v2 "
-            "(which holds doors and other movable parts closed) would have nothing to open"
-        )
+        problem = f"a {cat} needs at least one {kind} {word} labelled {label}; this object has none{rules.no_target}"
     if labelled and not targets:
         problem += f" (links labelled {label} hang on other joint types)"
     raise UrdfError(f"{where}: {problem}; its movable links: {found or 'none'}")
-
-
-NO_HANDLE = "the grasp-and-pull policy opens a drawer by its handle, and a flush front gives it nothing to hold"
-
-
-def _handleless(
-    tree: UrdfTree, targets: list[Joint], ids: dict[int, set[str]], semantics: dict[str, tuple[str, str]]
-) -> list[Joint]:
-    """The target drawers with no handle (no mesh the dataset names ``handle``); refused when
-    every drawer is one: even perfect poses could not open the object."""
-    bare = [j for j in targets if not handle_groups(tree, j.child, ids, semantics)]
-    if bare and len(bare) == len(targets):
-        raise UrdfError(
-            f"{tree.path}: no drawer has a handle ({', '.join(j.child for j in bare)}: mobility_v2.json, result.json "
-            f"and the visuals name none); {NO_HANDLE}, so even perfect poses cannot open this object"
-        )
-    return bare
 
 
 def _root(tree: UrdfTree, d: Path, targets: list[Joint]) -> tuple[str, str]:
@@ -225,20 +232,21 @@ def infer_mapping(directory: str | Path, category: str | None = None) -> tuple[d
         for j in (*targets, *closed)
         if j.type != "continuous" and g.closed_at_upper(tree, j, g.part_points(tree, d, j.child), box)
     }
-    front = g.front(cat, tree, targets, reversed_, body)
-    if cat == "drawer":
-        targets, closed = _reachable_drawers(tree, d, targets, closed, reversed_, front, ids, semantics, warnings)
+    kit, rules = _rules(cat)
+    front = rules.front(tree, targets, reversed_, body)
+    if rules.select is not None:
+        targets, closed = rules.select(tree, d, targets, closed, reversed_, front, ids, semantics, warnings)
     spec: dict[str, Any] = {
         "category": cat,
-        "parts": {ROOT_PART[cat]: root, **{f"part_{i}": j.child for i, j in enumerate(targets)}},
+        "parts": {kit.root: root, **{f"part_{i}": j.child for i, j in enumerate(targets)}},
         "orientation": {"up": [0.0, 0.0, 1.0], "front": [round(float(v), 6) for v in front]},
         **({"joint_limits": limits} if limits else {}),
         "reverse_joints": sorted(reversed_),
         "keep_closed": [j.child for j in closed],
     }
-    asset = _name_parts(d, spec, cat)
-    warnings += _posture_warnings(asset, cat)
-    _size_and_describe(spec, tree, d, asset, cat, ids, semantics)
+    asset = _name_parts(d, spec, kit, rules)
+    warnings += rules.checks(asset) if rules.checks else []
+    _size_and_describe(spec, tree, d, asset, rules, ids, semantics)
     return spec, warnings
 
 
@@ -259,72 +267,38 @@ def _free_hinge_limits(
     return limits
 
 
-def _reachable_drawers(
-    tree: UrdfTree,
-    d: Path,
-    targets: list[Any],
-    closed: list[Any],
-    reversed_: set[str],
-    front: np.ndarray,
-    ids: Any,
-    semantics: dict[str, Any],
-    warnings: list[str],
-) -> tuple[list[Any], list[Any]]:
-    """The drawers the robot can open (targets) and the joints kept closed: a drawer behind a
-    closed door or without a handle is kept closed, with a warning; none left is an error."""
-    shut = {j.name: j.limits[1] if j.name in reversed_ else j.limits[0] for j in (*targets, *closed)}
-    hidden = g.hidden_drawers(tree, d, targets, closed, shut, front)
-    if len(hidden) == len(targets):
-        raise UrdfError(
-            f"{tree.path}: every drawer lies behind a closed door ("
-            + ", ".join(f"{k} behind {v}" for k, v in hidden.items())
-            + "); the robot cannot reach one, and OpenDrawer-v2 holds doors closed"
-        )
-    for link, door in hidden.items():
-        warnings.append(f"the drawer {link} lies behind the closed door {door}: kept closed, not a part")
-    closed = closed + [j for j in targets if j.child in hidden]
-    targets = [j for j in targets if j.child not in hidden]
-    bare = _handleless(tree, targets, ids, semantics)
-    warnings += [f"the drawer {j.child} has no handle: kept closed, not a part ({NO_HANDLE})" for j in bare]
-    return [j for j in targets if j not in bare], closed + bare
-
-
-def _name_parts(d: Path, spec: dict[str, Any], cat: str) -> Any:
+def _name_parts(d: Path, spec: dict[str, Any], kit: CategorySpec, rules: ImportRules) -> Any:
     """Name the parts by the category's rule (drawers top to bottom, then left to right; the
     laptop's lid) in ``spec``; returns the asset the named mapping loads as."""
     asset = asset_from_spec(d, spec, d / MAPPING_FILE)
-    order = [ROOT_PART[cat], *g.drawer_order(asset)] if cat == "drawer" else list(asset.part_names)
-    child_names = ["lid"] if cat == "laptop" else [f"drawer_{i}" for i in range(len(order) - 1)]
-    rename = dict(zip(order, [ROOT_PART[cat], *child_names], strict=True))
+    order = [kit.root, *(rules.order(asset) if rules.order else asset.part_names[1:])]
+    rename = dict(zip(order, [kit.root, *child_names(kit, len(order) - 1)], strict=True))
     spec["parts"] = {rename[p]: asset.part_links[p] for p in order}
     return asset_from_spec(d, spec, d / MAPPING_FILE)
 
 
-def _posture_warnings(asset: Any, cat: str) -> list[str]:
-    """What suggests a laptop does not stand upright or its hinge range is not the dataset's."""
-    if cat != "laptop":
-        return []
-    out = []
-    half = asset.extents[asset.part_names[0]]
-    if int(np.argmin(half)) != 2:
-        out.append(f"the base is not thinnest along up (half sizes {half.round(3).tolist()}): is it upright?")
-    if int(np.argmin(asset.extents["lid"])) != 2:
-        out.append("the lid does not lie flat at its closed limit: is the hinge's range the dataset's?")
-    return out
+def child_names(kit: CategorySpec, n: int) -> list[str]:
+    """The names of ``n`` children: the category's, in order, then its last name's pattern
+    continued (``drawer_4``: an object with more than the category allows is named in full, so
+    the task's refusal can say which part to keep closed)."""
+    last = kit.children[-1]
+    stem = last.rstrip("0123456789")
+    extra = [f"{stem}{i}" if stem != last else f"{last}_{i}" for i in range(len(kit.children), n)]
+    return [*kit.children[:n], *extra]
 
 
 def _size_and_describe(
-    spec: dict[str, Any], tree: UrdfTree, d: Path, asset: Any, cat: str, ids: Any, semantics: dict[str, Any]
+    spec: dict[str, Any], tree: UrdfTree, d: Path, asset: Any, rules: ImportRules, ids: Any, semantics: dict[str, Any]
 ) -> None:
     """Add to ``spec`` the real-size scale range, the joints' dynamics, the measured handles and
     where the object came from."""
     half = asset.extents[asset.part_names[0]]
-    measure, axis, (lo, hi) = SIZES[cat]
+    measure, axis, (lo, hi) = rules.size
     raw = 2 * float(half[axis])
     tops = [float(half[2] + asset.closed_poses[p][2, 3]) for p in asset.part_names[1:]]
-    (s_lo, s_hi), reach_note = scale_range(cat, raw, max(tops))
+    (s_lo, s_hi), reach_note = scale_range((lo, hi), raw, max(tops), rules.reach)
     spec["scale"] = [float(f"{s_lo:.4g}"), float(f"{s_hi:.4g}")]
-    spec["joint_dynamics"] = {p: dict(JOINT_DYNAMICS[cat]) for p in asset.part_names[1:]}
+    spec["joint_dynamics"] = {p: dict(rules.dynamics) for p in asset.part_names[1:]}
     spec["handles"] = {
         p: {
             "center": h.center.round(5).tolist(),

@@ -115,24 +115,31 @@ def hinge_range(tree: UrdfTree, joint: Joint, lid: FloatArray, base: FloatArray,
     return (q, q + opening) if up else (q - opening, q)
 
 
-def front(category: str, tree: UrdfTree, targets: list[Joint], reversed_: set[str], body: FloatArray) -> FloatArray:
-    """Canonical x in the URDF root frame: where the drawers open, or from the hinge to the base."""
-    if category == "laptop":
-        pivot, axis = world_axis(tree, targets[0])
-        if abs(axis @ UP) > 0.5:
-            raise UrdfError(f"{tree.path}: the hinge {targets[0].name!r} is not horizontal (axis {axis.round(3)})")
-        x = (body.min(axis=0) + body.max(axis=0)) / 2 - pivot
-        x = x - UP * (x @ UP)
-        x = x - axis * (x @ axis) / (axis @ axis)
-    else:
-        dirs = []
-        for joint in targets:
-            a = world_axis(tree, joint)[1] * (-1.0 if joint.name in reversed_ else 1.0)
-            a = a - UP * (a @ UP)
-            dirs.append(a / max(float(np.linalg.norm(a)), 1e-12))
-        x = np.mean(dirs, axis=0)
-        if any(float(a @ x) < np.cos(np.deg2rad(20)) * np.linalg.norm(x) for a in dirs):
-            raise UrdfError(f"{tree.path}: the drawers slide in different directions; cannot tell the front")
+def hinge_front(tree: UrdfTree, targets: list[Joint], reversed_: set[str], body: FloatArray) -> FloatArray:
+    """Canonical x in the URDF root frame of a lid's object: from the hinge towards the base's
+    centre, across the (horizontal) hinge axis."""
+    pivot, axis = world_axis(tree, targets[0])
+    if abs(axis @ UP) > 0.5:
+        raise UrdfError(f"{tree.path}: the hinge {targets[0].name!r} is not horizontal (axis {axis.round(3)})")
+    x = (body.min(axis=0) + body.max(axis=0)) / 2 - pivot
+    x = x - UP * (x @ UP)
+    return _unit_front(tree, x - axis * (x @ axis) / (axis @ axis))
+
+
+def slide_front(tree: UrdfTree, targets: list[Joint], reversed_: set[str], body: FloatArray) -> FloatArray:
+    """Canonical x in the URDF root frame of a cabinet: the direction its drawers open."""
+    dirs = []
+    for joint in targets:
+        a = world_axis(tree, joint)[1] * (-1.0 if joint.name in reversed_ else 1.0)
+        a = a - UP * (a @ UP)
+        dirs.append(a / max(float(np.linalg.norm(a)), 1e-12))
+    x = np.mean(dirs, axis=0)
+    if any(float(a @ x) < np.cos(np.deg2rad(20)) * np.linalg.norm(x) for a in dirs):
+        raise UrdfError(f"{tree.path}: the drawers slide in different directions; cannot tell the front")
+    return _unit_front(tree, x)
+
+
+def _unit_front(tree: UrdfTree, x: FloatArray) -> FloatArray:
     if np.linalg.norm(x) < 1e-6:
         raise UrdfError(f"{tree.path}: cannot tell the object's front from its geometry")
     x = x / np.linalg.norm(x)

@@ -47,7 +47,10 @@ BEFORE: dict[str, tuple[list[str], dict[str, Any]]] = {
         | {"label_sigma": 1.0, "frame": "gravity", "slots": False, "init": ""},
         # --data and --val now take several directories (joined)
     ),
-    "fit-mean-pose": (["--category", "drawer", "--data", "D"], {"category": "drawer", "data": "D", "out": None}),
+    "fit-mean-pose": (
+        ["--category", "drawer", "--data", "D", "--out", "O"],
+        {"category": "drawer", "data": "D", "out": "O"},
+    ),
     "bench-dicart": (
         [],
         # steps: the estimator's default, 100 until it became 5 (chosen on validation data)

@@ -14,10 +14,11 @@ from scipy.spatial.transform import Rotation
 
 from dicart.errors import DICArtError, DICArtEstimatorError
 from dicart.estimator import DICArtEstimator, to_estimate
-from harness.contract import DRAWER, LAPTOP, EstimatorError, Goal, Observation
+from harness.contract import EstimatorError, Goal, Observation
 from harness.contract.geometry import axis_angle_matrix
 from harness.contract.geometry import chordal_mean as mean_rotation
 from harness.eval.factory import make_estimator
+from tasks.kits import DRAWER, LAPTOP
 from tests.dicart.conftest import FIXTURES
 from tests.reproducibility import differences, reference_tolerance
 

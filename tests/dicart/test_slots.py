@@ -20,7 +20,8 @@ from dicart.estimator import DICArtEstimator
 from dicart.model import DICArtNet, child_count, kin_loss, load_network, warm_start
 from dicart.model.network import PRESENCE_POINTS
 from dicart.trainer import train
-from harness.contract import DRAWER, Goal, Observation
+from harness.contract import Goal, Observation
+from tasks.kits import DRAWER
 from tests.dicart.synthetic import write_dataset
 
 pytestmark = pytest.mark.unit

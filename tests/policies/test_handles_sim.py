@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 
 import tasks.envs  # noqa: F401  (registers the tasks)
-from harness.contract import DRAWER, ArticulationEstimate, Part
+from harness.contract import ArticulationEstimate, Part
 from harness.contract.geometry import make_pose
 from policies.grasp_pull import GraspPullPolicy
+from tasks.kits import DRAWER
 
 pytestmark = pytest.mark.sim
 

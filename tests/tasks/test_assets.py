@@ -7,12 +7,13 @@ import itertools
 import numpy as np
 import pytest
 
-from harness.contract import DRAWER, LAPTOP, CategorySpec
+from harness.contract import CategorySpec
 from tasks.assets import drawer, laptop
 from tasks.assets.asset import ProceduralAsset
 from tasks.assets.common import bounds_half_extents
 from tasks.assets.splits import SPLIT_BASE, SPLIT_SIZE, SplitError, instance_seed, make_instance
 from tasks.base import episode_instance
+from tasks.kits import DRAWER, LAPTOP
 
 pytestmark = pytest.mark.unit
 

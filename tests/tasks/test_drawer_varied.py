@@ -9,10 +9,10 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from harness.contract import DRAWER
 from tasks.assets.asset import ProceduralAsset
-from tasks.assets.sizing import DRAWER_REACH
+from tasks.assets.import_rules import DRAWER_REACH
 from tasks.assets.splits import SplitError, make_instance, split_size
+from tasks.kits import DRAWER
 
 pytestmark = pytest.mark.unit
 N = 120

@@ -14,7 +14,8 @@ import torch
 from mani_skill.utils.registration import REGISTERED_ENVS
 
 import tasks
-from harness.contract import DRAWER, LAPTOP, TASKS
+from harness.contract import TASKS
+from tasks.kits import DRAWER, LAPTOP
 from tasks.open_drawer import OpenDrawerEnv
 from tasks.open_laptop import OpenLaptopEnv
 

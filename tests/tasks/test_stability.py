@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 import torch
 
-from harness.contract import LAPTOP
 from harness.eval.config import EvalConfig
 from harness.eval.episode import run_episode
 from harness.eval.factory import make_estimator, make_policy, make_task_env
+from tasks.kits import LAPTOP
 from tasks.placement import beyond_limits
 
 

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from harness.contract import DRAWER, LAPTOP
 from harness.contract.geometry import invert_pose
 from tasks.base import TaskError
+from tasks.kits import DRAWER, LAPTOP
 from tasks.open_drawer import OpenDrawerEnv
 from tasks.open_laptop import OpenLaptopEnv
 from tasks.viewpoints import WIDE_VIEWPOINT, CameraRig, ViewSphere

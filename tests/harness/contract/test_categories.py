@@ -6,7 +6,8 @@ import math
 
 import pytest
 
-from harness.contract import DRAWER, LAPTOP, CategorySpec, ContractError
+from harness.contract import CategorySpec, ContractError
+from tasks.kits import DRAWER, LAPTOP
 
 pytestmark = pytest.mark.unit
 

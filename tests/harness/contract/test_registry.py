@@ -264,7 +264,7 @@ def test_two_packages_claiming_one_name_is_an_error(monkeypatch: pytest.MonkeyPa
 def test_the_project_registries_come_from_its_entry_points() -> None:
     assert {"oracle", "noisy-oracle", "dummy", "dicart"} <= set(ESTIMATORS.names())
     assert {"OpenDrawer-v2", "OpenLaptop-v2"} <= set(TASKS.names())
-    from harness.contract.categories import DRAWER, LAPTOP
+    from tasks.kits import DRAWER, LAPTOP
 
     assert CATEGORIES.get("drawer") is DRAWER and CATEGORIES.get("laptop") is LAPTOP
     declared = {ep.name for ep in metadata.entry_points(group="apeloop.estimators")}

@@ -11,7 +11,7 @@ from scipy.spatial.transform import Rotation
 
 from harness.contract import CATEGORIES, EstimatorError, Goal, Observation
 from harness.contract.geometry import make_pose
-from harness.estimators.mean_pose import STATS_DIR, MeanPoseEstimator, fit
+from harness.estimators.mean_pose import MeanPoseEstimator, fit
 from harness.eval.factory import make_estimator
 
 pytestmark = pytest.mark.unit
@@ -104,7 +104,7 @@ def test_bad_statistics_are_refused_before_any_episode(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("category", ["drawer", "laptop"])
 def test_the_shipped_statistics_load_for_every_category(category: str) -> None:
-    stats = json.loads((STATS_DIR / f"{category}.json").read_text())
+    stats = json.loads(CATEGORIES.get(category).mean_pose_path().read_text())
     spec = CATEGORIES.get(category)
     assert stats["category"] == category and len(stats["parts"]) - 1 in spec.child_counts
     assert stats["data"]["split"] == "train" and stats["samples"] >= 1000

@@ -9,10 +9,10 @@ from typing import Any
 
 import pytest
 
-from harness.contract.categories import DRAWER
 from harness.eval import runner
 from harness.eval.config import EvalConfig
 from harness.eval.records import EpisodeRecord
+from tasks.kits import DRAWER
 
 
 def synthetic_record(seed: int) -> EpisodeRecord:

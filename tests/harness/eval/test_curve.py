@@ -13,13 +13,13 @@ from typing import Any
 import numpy as np
 import pytest
 
-from harness.contract.categories import DRAWER
 from harness.contract.registry import RegistryError, parse_spec
 from harness.eval import curve, runner
 from harness.eval.config import EvalConfig
 from harness.eval.records import EpisodeRecord
 from harness.eval.rundir import load_run
 from harness.metrics.pose import ArticulationErrors, JointErrors, PartErrors
+from tasks.kits import DRAWER
 
 pytestmark = pytest.mark.unit
 

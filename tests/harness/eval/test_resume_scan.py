@@ -12,10 +12,10 @@ from typing import Any
 
 import pytest
 
-from harness.contract.categories import DRAWER
 from harness.eval import runner
 from harness.eval.config import EvalConfig, episode_seeds
 from harness.eval.records import EpisodeRecord, RecordLog, ResultsError, scan_records
+from tasks.kits import DRAWER
 
 pytestmark = pytest.mark.unit
 

@@ -12,12 +12,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness.contract import LAPTOP
 from tasks import cli
 from tasks.assets.collection import collection_members, is_collection, load_user_assets
 from tasks.assets.splits import SPLIT_SIZE
 from tasks.assets.urdf import UrdfError
 from tasks.errors import TaskError
+from tasks.kits import LAPTOP
 from tasks.open_laptop import OpenLaptopEnv
 from tasks.placement import OBJECT_STREAM, episode_instance, episode_object, seeded_rng
 from tests.tasks.assets.partnet_fixture import write_laptop

@@ -10,14 +10,15 @@ from typing import Any
 import numpy as np
 import pytest
 
-from harness.contract import LAPTOP
 from harness.contract.geometry import rpy_matrix
 from tasks import cli
+from tasks.assets.import_rules import DRAWER_REACH, DRAWER_RULES, LAPTOP_RULES
 from tasks.assets.partnet import import_asset, infer_mapping, read_category
-from tasks.assets.sizing import DRAWER_REACH, JOINT_DYNAMICS, SIZES, scale_range
+from tasks.assets.sizing import scale_range
 from tasks.assets.urdf import load_urdf_asset
 from tasks.assets.urdf_tree import UrdfError, UrdfTree, matrix_rpy
 from tasks.errors import TaskError
+from tasks.kits import LAPTOP
 from tasks.open_drawer import OpenDrawerEnv
 from tasks.open_laptop import OpenLaptopEnv, accepted_travel, success_angle
 from tests.tasks.assets.partnet_fixture import DRAWERS, write_cabinet, write_laptop
@@ -60,7 +61,7 @@ def test_a_laptop_mapping_is_inferred_without_matrices(tmp_path: Path) -> None:
     assert spec["orientation"] == {"up": [0.0, 0.0, 1.0], "front": [-1.0, 0.0, 0.0]}
     assert spec["reverse_joints"] == [] and spec["keep_closed"] == [] and spec["handles"] == {}
     assert spec["scale"] == pytest.approx([0.30 / 1.2, 0.40 / 1.2], rel=1e-3)  # the base is 1.2 wide
-    assert spec["joint_dynamics"] == {"lid": JOINT_DYNAMICS["laptop"]}
+    assert spec["joint_dynamics"] == {"lid": dict(LAPTOP_RULES.dynamics)}
     assert "canonical_rotation" not in spec
 
 
@@ -139,7 +140,7 @@ def test_scale_multiplies_every_length(tmp_path: Path) -> None:
     assert half.handles["drawer_0"].length == pytest.approx(0.15) and half.travel("drawer_0") == pytest.approx(0.2)
     ranged = load_urdf_asset(_imported(d, scale=[0.4, 0.6]))
     assert ranged.scale_range == (0.4, 0.6) and ranged.scale == pytest.approx(0.5)
-    lo, hi = SIZES["drawer"][2]
+    lo, hi = DRAWER_RULES.size[2]
     height = 2 * load_urdf_asset(_imported(d)).at_scale(0.4167).extents["body"][2]
     assert lo - 0.01 < height < hi
 
@@ -302,16 +303,24 @@ def test_import_out_writes_elsewhere(tmp_path: Path) -> None:
 
 
 def test_scale_ranges_are_real_sizes_cut_to_the_robots_reach() -> None:
-    assert scale_range("laptop", 1.25, 0.3) == ((0.30 / 1.25, 0.40 / 1.25), "")
-    lo, hi = SIZES["drawer"][2]
-    assert scale_range("drawer", 1.0, 0.5) == ((lo, hi), "")  # a top drawer at 0.45 m at most: within reach
-    (s_lo, s_hi), note = scale_range("drawer", 1.2, 1.1)  # a tall cabinet's top drawer near its top
+    assert scale_range(LAPTOP_RULES.size[2], 1.25, 0.3, LAPTOP_RULES.reach) == ((0.30 / 1.25, 0.40 / 1.25), "")
+    lo, hi = DRAWER_RULES.size[2]
+    assert scale_range(DRAWER_RULES.size[2], 1.0, 0.5, DRAWER_REACH) == (
+        (lo, hi),
+        "",
+    )  # a top drawer at 0.45 m at most: within reach
+    (s_lo, s_hi), note = scale_range(
+        DRAWER_RULES.size[2], 1.2, 1.1, DRAWER_REACH
+    )  # a tall cabinet's top drawer near its top
     assert s_lo == pytest.approx(lo / 1.2) and s_hi == pytest.approx(DRAWER_REACH / 1.1) and "Panda's reach" in note
     assert s_lo < s_hi < hi / 1.2
     # a small model (raw 0.5 m) is scaled up: the reach cuts hi / raw = 1.8 to 0.6 / 0.5
-    (s_lo, s_hi), note = scale_range("drawer", 0.5, 0.5)
+    (s_lo, s_hi), note = scale_range(DRAWER_RULES.size[2], 0.5, 0.5, DRAWER_REACH)
     assert (s_lo, s_hi) == pytest.approx((lo / 0.5, DRAWER_REACH / 0.5)) and "Panda's reach" in note
-    assert scale_range("drawer", 0.5, 0.2) == ((lo / 0.5, hi / 0.5), "")  # within reach: not cut
+    assert scale_range(DRAWER_RULES.size[2], 0.5, 0.2, DRAWER_REACH) == (
+        (lo / 0.5, hi / 0.5),
+        "",
+    )  # within reach: not cut
 
 
 PANDA_REACH_M = 0.66
@@ -327,7 +336,7 @@ def test_an_imported_tall_cabinet_keeps_its_top_drawer_within_the_arms_reach(tmp
     assert asset.scale_range is not None
     top_at_largest = (0.6 + max(y for _, y, _ in DRAWERS.values())) * asset.scale_range[1]
     assert top_at_largest <= PANDA_REACH_M
-    assert 1.05 * SIZES["drawer"][2][1] / 1.2 > PANDA_REACH_M  # the cut is what keeps it there
+    assert 1.05 * DRAWER_RULES.size[2][1] / 1.2 > PANDA_REACH_M  # the cut is what keeps it there
 
 
 def test_what_is_not_one_object_s_directory_is_said_for_what_it_is(tmp_path: Path) -> None:

@@ -12,12 +12,14 @@ import numpy as np
 import pytest
 
 import tasks.envs  # noqa: F401  (registers the tasks, for this file run alone)
-from harness.contract import DRAWER, LAPTOP, ArticulationEstimate
+from harness.contract import ArticulationEstimate
 from harness.contract.geometry import invert_pose
+from tasks.assets.import_rules import DRAWER_REACH, DRAWER_RULES, LAPTOP_RULES
 from tasks.assets.partnet import import_asset
-from tasks.assets.sizing import DRAWER_REACH, FREE_HINGE_OPENING, SIZES
+from tasks.assets.sizing import FREE_HINGE_OPENING
 from tasks.assets.urdf import load_urdf_asset
 from tasks.errors import TaskError
+from tasks.kits import DRAWER, LAPTOP
 from tasks.open_drawer import OpenDrawerEnv
 from tests.tasks.assets.partnet_fixture import DEV_ASSETS, dev_objects, link_copy, write_laptop
 
@@ -51,7 +53,7 @@ def _check_laptop(env: Any, seed: int) -> None:
     np.testing.assert_allclose(axis, [0, -1, 0], atol=1e-3)
     # in the back half, above the base's bottom (real ones reach 35 % of the half depth forward: 11778)
     assert pivot[0] < -0.5 * extents[0] and pivot[2] > -extents[2]
-    lo, hi = SIZES["laptop"][2]
+    lo, hi = LAPTOP_RULES.size[2]
     assert lo - 1e-6 <= 2 * extents[1] <= hi + 1e-6
     i = task._joint_index["lid"]
     start = task.joint_states()[i]
@@ -158,7 +160,7 @@ def test_dev_cabinets_import_with_their_drawers_along_the_body_x(source: Path, t
     gt = task.ground_truth()
     body = gt.parts[0]
     assert body.pose[2, 3] == pytest.approx(body.extents[2], abs=1e-4)
-    lo, hi = SIZES["drawer"][2]
+    lo, hi = DRAWER_RULES.size[2]
     assert lo - 1e-6 <= 2 * body.extents[2] <= hi + 1e-6
     for part, joint in zip(gt.parts[1:], gt.joints, strict=True):
         np.testing.assert_allclose(body.pose[:3, :3].T @ joint.axis, [1, 0, 0], atol=1e-3)

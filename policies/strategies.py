@@ -1,0 +1,182 @@
+"""The manipulation strategies of apeloop's categories, for :class:`~policies.grasp_pull.GraspPullPolicy`.
+
+A category's kit names its strategy (:attr:`harness.contract.CategorySpec.strategy`,
+``"module:attr"``); a strategy is a function ``strategy(planner, estimate, target, qpos_arm,
+robot_base) -> Plan`` that plans the whole episode as joint-space segments with the planner's
+IK (:meth:`Planner.chain`). A plugin category brings its own, or names one of these:
+
+- :func:`pull_handle` (drawers): the handle is looked for in the observed points on the
+  estimated drawer's front (:mod:`policies.handles`); where none is seen, it is taken to be
+  centred on the +x face of the part's amodal box. Approach along the face normal from
+  ``pregrasp_distance`` in 1 cm steps with the gripper half open, close on the bar, pull along
+  the estimated joint axis. The approach may tilt downwards (0, 15, 30, 45 degrees, first that
+  IK solves) and the hand may roll 180 deg.
+- :func:`push_lid` (laptop lids): the closed fingers touch the lid's inner face near its free
+  edge and push it along an arc about the estimated hinge (axis through its pivot) up to
+  ``lid_target_deg``, beyond which the task counts as done.
+
+The plan's ``strategy`` names the motion (``pull``: the fingers hold a handle, so a lost grip is
+a slip; ``push_arc``), which is how :func:`policies.outcome.classify` reads the episode.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from typing import Any, Protocol
+
+import numpy as np
+
+from harness.contract import ArticulationEstimate, Observation, PolicyError
+from harness.contract.geometry import FloatArray, axis_angle_matrix, invert_pose, make_pose
+from policies.handles import find_handle
+
+GRIPPER_OPEN, GRIPPER_HALF, GRIPPER_CLOSED = 1.0, 0.4, -1.0  # normalised pd_joint_pos gripper actions
+
+
+@dataclasses.dataclass(frozen=True)
+class Segment:
+    """Hold one joint target for a number of control steps.
+
+    Attributes:
+        qpos_arm: (7,) arm joint targets, rad.
+        gripper: Normalised gripper action (-1 closed, 1 open).
+        steps: Control steps to hold it.
+        phase: ``approach``, ``grasp``, ``pull`` or ``release``.
+        tcp: (3,) planned TCP position in the world frame, metres.
+    """
+
+    qpos_arm: FloatArray
+    gripper: float
+    steps: int
+    phase: str
+    tcp: FloatArray
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """A planned episode: segments, the grasp point and the strategy's parameters."""
+
+    segments: tuple[Segment, ...]
+    grasp_point: FloatArray
+    strategy: str
+    tilt_deg: float
+    handle: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    def waypoints(self) -> FloatArray:
+        """(S, 3) planned TCP positions, world frame."""
+        return np.stack([s.tcp for s in self.segments])
+
+
+def hold(
+    qs: Sequence[FloatArray], points: Sequence[FloatArray], gripper: float, steps: int, phase: str
+) -> list[Segment]:
+    """One segment per (joint target, planned TCP point), all with the same gripper and steps."""
+    return [Segment(q, gripper, steps, phase, p) for q, p in zip(qs, points, strict=True)]
+
+
+class Planner(Protocol):
+    """What a strategy may use of the policy: its constants, the observation, IK."""
+
+    @property
+    def config(self) -> Any: ...
+
+    @property
+    def observation(self) -> Observation | None: ...
+
+    def chain(self, q: FloatArray, base_inv: FloatArray, poses: Sequence[FloatArray]) -> list[FloatArray] | None: ...
+
+
+class Strategy(Protocol):
+    """``strategy(planner, estimate, target, qpos_arm, robot_base) -> Plan``."""
+
+    def __call__(
+        self, planner: Planner, est: ArticulationEstimate, target: str, q0: FloatArray, base: FloatArray
+    ) -> Plan: ...
+
+
+def pull_handle(planner: Planner, est: ArticulationEstimate, target: str, q0: FloatArray, base: FloatArray) -> Plan:
+    """Grasp the target's handle and pull it along the estimated slide (drawers; module doc)."""
+    c = planner.config
+    part, joint = est.part(target), est.joint_of(target)
+    n = part.pose[:3, 0]
+    front = part.pose[:3, 3] + n * part.extents[0]
+    obs = planner.observation if c.look_for_handle else None
+    seen = None if obs is None else find_handle(obs.world_points(), part.pose, part.extents)
+    grasp = (front if seen is None else seen.grasp) - n * c.handle_depth
+    handle: dict[str, Any] = {}
+    if c.look_for_handle:
+        handle = {"seen": seen is not None, "points": 0 if seen is None else seen.points}
+        if seen is not None:
+            handle["moved_from_face_centre_m"] = float(np.linalg.norm(seen.grasp - front))
+    up = np.array([0.0, 0.0, 1.0])
+    base_inv = invert_pose(base)
+    n_pull = round(c.pull_distance / c.pull_step)
+    for tilt in c.tilts_deg:
+        a = np.deg2rad(tilt)
+        z = -n * np.cos(a) - up * np.sin(a)
+        for flip in (1.0, -1.0):
+            y = -(up * np.cos(a) - n * np.sin(a)) * flip
+            rot = np.stack([np.cross(y, z), y, z], axis=1)
+            approach = [grasp - z * c.pregrasp_distance] + [grasp - z * 0.01 * k for k in range(8, -1, -1)]
+            pull = [grasp + joint.axis * c.pull_step * k for k in range(1, n_pull + 1)]
+            points = approach + pull
+            qs = planner.chain(q0, base_inv, [make_pose(rot, p) for p in points])
+            if qs is None:
+                continue
+            segs = hold(qs[:1], points[:1], GRIPPER_HALF, c.settle_steps, "approach")
+            segs += hold(qs[1:9], points[1:9], GRIPPER_HALF, c.approach_steps, "approach")
+            segs += hold(qs[9:10], points[9:10], GRIPPER_HALF, 5, "approach")
+            segs += hold(qs[9:10], points[9:10], GRIPPER_CLOSED, c.close_steps, "grasp")
+            segs += hold(qs[10:], pull, GRIPPER_CLOSED, c.pull_steps, "pull")
+            return Plan(tuple(segs), grasp, "pull", tilt, handle)
+    raise PolicyError(
+        f"no IK solution to grasp {target!r} at {np.round(grasp, 3).tolist()} for tilts {c.tilts_deg}",
+        failure="no_ik_solution",
+    )
+
+
+def push_lid(planner: Planner, est: ArticulationEstimate, target: str, q0: FloatArray, base: FloatArray) -> Plan:
+    """Push the lid's inner face near its free edge along its arc (lids; module doc)."""
+    c = planner.config
+    part, joint, root = est.part(target), est.joint_of(target), est.parts[0]
+    xl, zl = part.pose[:3, 0], part.pose[:3, 2]
+    contact = (
+        part.pose[:3, 3]
+        + xl * (part.extents[0] - c.lid_contact_below_edge)
+        - zl * (part.extents[2] + c.lid_contact_gap)
+    )
+    away = -root.pose[:3, 0]
+    away = away - joint.axis * (away @ joint.axis)
+    away /= np.linalg.norm(away)
+    a = np.deg2rad(c.lid_tilt_deg)
+    z = away * np.cos(a) - np.array([0.0, 0.0, 1.0]) * np.sin(a)
+    z /= np.linalg.norm(z)
+    sweep = np.deg2rad(c.lid_target_deg) - joint.state
+    if sweep <= 0:
+        sweep = np.deg2rad(c.arc_step_deg)
+    n_arc = int(np.ceil(np.rad2deg(sweep) / c.arc_step_deg))
+    lead = np.deg2rad(c.lid_overshoot_deg)
+    arc = [
+        joint.pivot + axis_angle_matrix(joint.axis, sweep * k / n_arc + lead) @ (contact - joint.pivot)
+        for k in range(1, n_arc + 1)
+    ]
+    n_pre = round(c.lid_pre_distance / 0.01)
+    approach = [contact - z * 0.01 * k for k in range(n_pre, -1, -1)]
+    base_inv = invert_pose(base)
+    for flip in (1.0, -1.0):
+        y = np.cross(z, joint.axis) * flip
+        y /= np.linalg.norm(y)
+        rot = np.stack([np.cross(y, z), y, z], axis=1)
+        points = approach + arc
+        qs = planner.chain(q0, base_inv, [make_pose(rot, p) for p in points])
+        if qs is None:
+            continue
+        segs = hold(qs[:1], points[:1], GRIPPER_CLOSED, c.settle_steps, "approach")
+        segs += hold(qs[1 : n_pre + 1], points[1 : n_pre + 1], GRIPPER_CLOSED, c.approach_steps, "approach")
+        segs += hold(qs[n_pre + 1 :], arc, GRIPPER_CLOSED, c.pull_steps, "pull")
+        return Plan(tuple(segs), contact, "push_arc", c.lid_tilt_deg)
+    raise PolicyError(
+        f"no IK solution to push {target!r} at {np.round(contact, 3).tolist()} along its arc",
+        failure="no_ik_solution",
+    )
