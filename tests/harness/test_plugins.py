@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytestmark = pytest.mark.sim
@@ -161,3 +162,40 @@ def test_unknown_task_and_policy_names_are_one_line_errors(plugin_path: Path, tm
     )
     assert proc.returncode == 2 and "did you mean 'test-hold'" in proc.stderr
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
+
+
+def test_a_category_of_its_own_runs_through_eval_report_and_check_from_its_package(
+    plugin_path: Path, tmp_path: Path
+) -> None:
+    """The plugin's ``slidebox`` (a box whose lid slides off, neither a drawer nor a laptop) is
+    one kit, a task and its strategy, generator and success rule, all in the plugin's package:
+    apeloop lists it, evaluates it with perfect and noisy poses, reports it and gates it."""
+    listed = _apeloop(plugin_path, "list", "categories")
+    assert listed.returncode == 0 and "slidebox\tOpenSlideBox-v0\tbox lid\tprismatic" in listed.stdout
+    out = tmp_path / "slidebox"
+    proc = _eval(
+        plugin_path, out, "--task", "OpenSlideBox-v0", "--estimator", "oracle", "--episodes", "4", "--workers", "1"
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    records = _records(out)
+    assert [r["success"] for r in records] == [True] * 4, [r["failure"] for r in records]
+    assert all(
+        r["instance"].startswith("slidebox/test/") and r["ground_truth"]["category"] == "slidebox" for r in records
+    )
+    assert all(r["plan"]["strategy"] == "pull" and r["success_amount"] == 0.08 for r in records)
+    # the kit's strategy pulls no further than the lid's estimated travel left (and 2 cm more)
+    for r in records:
+        joint = r["ground_truth"]["joints"][0]
+        pulled = np.linalg.norm(np.subtract(r["plan"]["waypoints"][-1], r["plan"]["grasp_point"]))
+        assert pulled <= joint["limits"][1] - joint["state"] + 0.02 + 1e-6
+    report = _apeloop(plugin_path, "report", str(out), "--out", str(tmp_path / "report"))
+    assert report.returncode == 0, report.stderr[-2000:]
+    assert "OpenSlideBox-v0" in (tmp_path / "report" / "report.md").read_text()
+    baseline = tmp_path / "baseline.json"
+    assert _apeloop(plugin_path, "check", str(out), "--baseline", str(baseline), "--write-baseline").returncode == 0
+    gate = _apeloop(plugin_path, "check", str(out), "--baseline", str(baseline))
+    assert gate.returncode == 0 and "4/4 opened" in gate.stdout
+    # an estimator that needs what the kit does not ship says so, and runs nothing
+    proc = _eval(plugin_path, tmp_path / "mean", "--task", "OpenSlideBox-v0", "--estimator", "mean-pose")
+    assert proc.returncode == 2 and "the 'slidebox' kit ships no statistics" in proc.stderr
+    assert not (tmp_path / "mean" / "episodes.jsonl").exists()
