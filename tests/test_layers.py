@@ -186,3 +186,30 @@ def test_no_function_of_the_harness_tasks_or_policies_is_over_80_lines() -> None
                     if n > 80:
                         long[f"{path.relative_to(ROOT)}:{node.name}"] = n
     assert not long, long
+
+
+def test_the_harness_names_no_category_outside_its_docstrings() -> None:
+    """Categories are plug-ins: no name, attribute or string of the harness's code (docstrings
+    aside) names a built-in category or task, so a plugin category is served like apeloop's own."""
+    words = ("drawer", "laptop")
+    found = []
+    for name, path in _sources().items():
+        if not name.startswith("harness"):
+            continue
+        tree = ast.parse(path.read_text())
+        docstrings = {  # a module's, class's, function's or attribute's: a string standing alone
+            id(node.value)
+            for node in ast.walk(tree)
+            if isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant)
+        }
+        for node in ast.walk(tree):
+            text = None
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in docstrings:
+                text = node.value
+            elif isinstance(node, ast.Name):
+                text = node.id
+            elif isinstance(node, ast.Attribute):
+                text = node.attr
+            if text is not None and any(w in text.lower() for w in words):
+                found.append(f"{path.relative_to(ROOT)}:{getattr(node, 'lineno', '?')}: {text[:60]!r}")
+    assert not found, found
