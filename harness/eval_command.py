@@ -99,7 +99,9 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--episodes", type=int, default=None, help="overrides the preset")
     p.add_argument("--seed", type=int, default=None, help="overrides the preset")
     p.add_argument(
-        "--split", default="test", help="procedural instances: train, val, test, or a family's (varied/test; the task's category kit names its families)"
+        "--split",
+        default="test",
+        help="procedural instances: train, val, test, or a family's (varied/test; the task's category kit names its families)",
     )
     p.add_argument("--depth-noise", default="none", help="sensor model of the depth camera: none or realistic")
     p.add_argument(
