@@ -49,6 +49,7 @@ __all__ = [
 ]
 
 GRASP_HOLD_GAP = 0.003  # m: a gap above this after closing holds the handle
+GRASPING = ("pull", "swing")  # the strategies whose fingers hold a handle while the part moves
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,6 +67,12 @@ class PolicyConfig:
     lid_contact_gap: float = 0.012  # fingertips start this far off the inner face
     lid_tilt_deg: float = 20.0  # push direction tilted down from horizontal
     lid_pre_distance: float = 0.07
+    door_target_deg: float = 70.0  # swing a door this far (the task's default success is 60)
+    door_min_deg: float = 30.0  # the least arc worth planning when IK cuts it short
+    door_backoff: int = 3  # an arc IK cuts short ends this many waypoints early, for room to let go
+    door_edge_inset: float = 0.05  # no handle seen: grasp this far in from the door's free edge
+    wrist_clearance: float = 0.08  # a door's arc keeps the wrist bodies' origins this high above the table
+    joint_margin: float = 0.0  # and every arm joint this far (rad) inside its limits
     arc_step_deg: float = 3.0
     settle_steps: int = 25  # steps to reach the first waypoint
     approach_steps: int = 2  # steps per approach waypoint
@@ -151,7 +158,7 @@ class GraspPullPolicy(Policy):
         if seg.phase == "grasp":
             self._gap_after_grasp = robot.finger_gap
         held = self._gap_after_grasp is not None and self._gap_after_grasp > GRASP_HOLD_GAP
-        if seg.phase == "pull" and plan.strategy == "pull" and held and robot.finger_gap < GRASP_MISS_GAP:
+        if seg.phase == "pull" and plan.strategy in GRASPING and held and robot.finger_gap < GRASP_MISS_GAP:
             self._slipped = True
 
     def outcome(self, success: bool, progress: Sequence[float]) -> Outcome:
@@ -169,6 +176,17 @@ class GraspPullPolicy(Policy):
     def observation(self) -> Observation | None:
         """The episode's observation, where the strategy may look (None: look nowhere)."""
         return self._observation
+
+    def has_room(self, q: FloatArray, base: FloatArray) -> bool:
+        """Whether arm joints ``q`` leave the arm room to move on: the wrist bodies' origins at
+        least ``wrist_clearance`` above the table (world z 0; ``base`` is the robot's base pose)
+        and every joint ``joint_margin`` inside its limits."""
+        c = self.config
+        local = self.ik.body_positions(q)
+        low = float((local @ base[:3, :3].T + base[:3, 3])[:, 2].min())
+        lo, hi = self.ik.arm_limits
+        inside = bool(np.all(q >= lo + c.joint_margin) and np.all(q <= hi - c.joint_margin))
+        return low >= c.wrist_clearance and inside
 
     def chain(self, q: FloatArray, base_inv: FloatArray, poses: Sequence[FloatArray]) -> list[FloatArray] | None:
         """IK for each of ``poses`` (world frame; ``base_inv`` maps them into the robot's base

@@ -1,4 +1,5 @@
-"""Differential IK on the kinematic Panda with mink: joint limits and posture regularisation."""
+"""Differential IK on the kinematic Panda with mink: joint limits and posture regularisation,
+and the arm's body positions for a plan to check its clearance."""
 
 from __future__ import annotations
 
@@ -29,6 +30,10 @@ class IkResult:
     iterations: int
 
 
+WRIST_BODIES = ("panda_link5", "panda_link6", "panda_link7", "panda_hand")
+"""The arm's bodies nearest a low grasp: where a plan meets the table first."""
+
+
 class PandaIk:
     """mink IK to a TCP pose in the robot base frame, starting from a joint configuration."""
 
@@ -45,6 +50,9 @@ class PandaIk:
         self.limits = [mink.ConfigurationLimit(self.model)]
         self.dt = dt
         self.damping = damping
+        ranges = np.array([self.model.jnt_range[j] for j in range(self.model.njnt)])
+        self.arm_limits = (ranges[self.arm, 0].copy(), ranges[self.arm, 1].copy())
+        """(lower, upper) (7,) arm joint limits, rad."""
 
     def solve(
         self,
@@ -73,3 +81,11 @@ class PandaIk:
                 break
         pe, re = float(np.linalg.norm(err[:3])), float(np.linalg.norm(err[3:]))
         return IkResult(self.configuration.q[self.arm].copy(), pe, re, pe < pos_tol and re < rot_tol, iterations)
+
+    def body_positions(self, qpos_arm: np.ndarray, names: tuple[str, ...] = WRIST_BODIES) -> np.ndarray:
+        """(len(names), 3) origins of the named bodies, base frame, at ``qpos_arm``."""
+        q = self.configuration.q.copy()
+        q[self.arm] = qpos_arm
+        self.configuration.update(q)
+        data = self.configuration.data
+        return np.stack([data.body(n).xpos.copy() for n in names])

@@ -7,10 +7,10 @@ returns one of :data:`FAILURE_CLASSES`, or None for a success:
   at planning, not classified here);
 - ``collision``: the hand ended more than :data:`COLLISION_DISTANCE` from the grasp point it was
   sent to (something blocked it);
-- ``missed_grasp``: drawers: the fingers closed on nothing (a gap under :data:`GRASP_MISS_GAP`
-  after closing); lids: the lid moved less than :data:`LID_MOVED_DEG`;
-- ``grasp_slipped``: drawers: the fingers held the handle after closing, then lost it while
-  pulling;
+- ``missed_grasp``: drawers and doors: the fingers closed on nothing (a gap under
+  :data:`GRASP_MISS_GAP` after closing); lids: the lid moved less than :data:`LID_MOVED_DEG`;
+- ``grasp_slipped``: drawers and doors: the fingers held the handle after closing, then lost it
+  while pulling or swinging;
 - ``timeout``: anything else that did not open the part in time.
 """
 
@@ -38,7 +38,7 @@ def classify(
 
     Args:
         success: The task's verdict.
-        strategy: ``pull`` (a drawer's handle) or ``push`` (a lid).
+        strategy: ``pull`` (a drawer's handle), ``swing`` (a door's) or ``push_arc`` (a lid).
         progress: The target's motion from its initial state per control step (m or rad).
         grasp_error: How far (m) the hand ended from the grasp point it was sent to; None if it
             never got there.
@@ -49,7 +49,7 @@ def classify(
         return None
     if grasp_error is not None and grasp_error > COLLISION_DISTANCE:
         return "collision"
-    if strategy == "pull":
+    if strategy in ("pull", "swing"):
         if gap_after_grasp is not None and gap_after_grasp < GRASP_MISS_GAP:
             return "missed_grasp"
         if slipped:

@@ -14,9 +14,13 @@ IK (:meth:`Planner.chain`). A plugin category brings its own, or names one of th
 - :func:`push_lid` (laptop lids): the closed fingers touch the lid's inner face near its free
   edge and push it along an arc about the estimated hinge (axis through its pivot) up to
   ``lid_target_deg``, beyond which the task counts as done.
+- :func:`swing_door` (doors): the handle is looked for on the estimated door's front as for a
+  drawer, upright bars included (where none is seen: the face near the free edge); approach,
+  close on it with the fingers across the bar, then carry the grasp and the hand along the arc
+  about the estimated hinge, as far towards ``door_target_deg`` as IK reaches.
 
-The plan's ``strategy`` names the motion (``pull``: the fingers hold a handle, so a lost grip is
-a slip; ``push_arc``), which is how :func:`policies.outcome.classify` reads the episode.
+The plan's ``strategy`` names the motion (``pull`` and ``swing``: the fingers hold a handle, so a
+lost grip is a slip; ``push_arc``), which is how :func:`policies.outcome.classify` reads the episode.
 """
 
 from __future__ import annotations
@@ -26,10 +30,11 @@ from collections.abc import Sequence
 from typing import Any, Protocol
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from harness.contract import ArticulationEstimate, Observation, PolicyError
 from harness.contract.geometry import FloatArray, axis_angle_matrix, invert_pose, make_pose
-from policies.handles import find_handle
+from policies.handles import HandleSearch, find_handle
 
 GRIPPER_OPEN, GRIPPER_HALF, GRIPPER_CLOSED = 1.0, 0.4, -1.0  # normalised pd_joint_pos gripper actions
 
@@ -85,6 +90,8 @@ class Planner(Protocol):
     def observation(self) -> Observation | None: ...
 
     def chain(self, q: FloatArray, base_inv: FloatArray, poses: Sequence[FloatArray]) -> list[FloatArray] | None: ...
+
+    def has_room(self, q: FloatArray, base: FloatArray) -> bool: ...
 
 
 class Strategy(Protocol):
@@ -180,3 +187,137 @@ def push_lid(planner: Planner, est: ArticulationEstimate, target: str, q0: Float
         f"no IK solution to push {target!r} at {np.round(contact, 3).tolist()} along its arc",
         failure="no_ik_solution",
     )
+
+
+HAND_TURN_SHARES = (1.0, 0.7, 0.4)
+"""How much of the door's turn the hand follows along the arc, the first that IK reaches."""
+DOOR_HANDLES = HandleSearch(max_upright=1e9)
+"""A door's handle may stand upright (beside a vertical hinge) or run across (under a bottom one)."""
+
+
+def _door_grasp(planner: Planner, est: ArticulationEstimate, target: str) -> tuple[FloatArray, dict[str, Any]]:
+    """Where to take the door: the handle seen in the observation on the estimated door, or,
+    where none is seen, its front face near the free edge (the edge farthest from the hinge)."""
+    c = planner.config
+    part, joint = est.part(target), est.joint_of(target)
+    n = part.pose[:3, 0]
+    obs = planner.observation if c.look_for_handle else None
+    seen = None if obs is None else find_handle(obs.world_points(), part.pose, part.extents, DOOR_HANDLES)
+    handle: dict[str, Any] = {"seen": seen is not None, "points": 0 if seen is None else seen.points}
+    if seen is not None:
+        return seen.grasp - n * c.handle_depth, handle
+    front = part.pose[:3, 3] + n * part.extents[0]
+    out = front - joint.pivot
+    out = out - joint.axis * (out @ joint.axis) - n * (out @ n)  # across the face, away from the hinge
+    out /= max(float(np.linalg.norm(out)), 1e-9)
+    reach = float(np.abs(part.pose[:3, :3].T @ out) @ part.extents)  # the face's half size that way
+    return front + out * max(reach - c.door_edge_inset, 0.0) - n * c.handle_depth, handle
+
+
+def swing_door(planner: Planner, est: ArticulationEstimate, target: str, q0: FloatArray, base: FloatArray) -> Plan:
+    """Grasp the door's handle (or its face near the free edge), then carry the grasp, hand
+    and all, along the arc about the estimated hinge to ``door_target_deg``; of the approaches
+    (tilts, hand rolls) the one whose arc reaches furthest, if at least ``door_min_deg``; then
+    let go (doors)."""
+    c = planner.config
+    part, joint = est.part(target), est.joint_of(target)
+    n, axis = part.pose[:3, 0], joint.axis / np.linalg.norm(joint.axis)
+    grasp, handle = _door_grasp(planner, est, target)
+    # the sense that swings the grasp out of the front (an estimate's axis may point either way)
+    sense = 1.0 if float(np.cross(axis, grasp - joint.pivot) @ n) >= 0 else -1.0
+    sweep = max(np.deg2rad(c.door_target_deg) - joint.state, np.deg2rad(c.arc_step_deg))
+    n_arc = int(np.ceil(np.rad2deg(sweep) / c.arc_step_deg))
+    turns = [axis_angle_matrix(sense * axis, sweep * k / n_arc) for k in range(1, n_arc + 1)]
+    up = np.array([0.0, 0.0, 1.0])
+    base_inv = invert_pose(base)
+    best: tuple[Any, ...] | None = None
+    for tilt in c.tilts_deg:
+        a = np.deg2rad(tilt)
+        z = -n * np.cos(a) - up * np.sin(a)
+        for flip in (1.0, -1.0):
+            y = np.cross(z, axis) * flip  # the fingers close across the bar, which runs along the hinge
+            if np.linalg.norm(y) < 1e-6:
+                continue
+            y /= np.linalg.norm(y)
+            rot = np.stack([np.cross(y, z), y, z], axis=1)
+            approach = [grasp - z * c.pregrasp_distance] + [grasp - z * 0.01 * k for k in range(8, -1, -1)]
+            qs = planner.chain(q0, base_inv, [make_pose(rot, p) for p in approach])
+            if qs is None:
+                continue
+            arc = _reachable_arc(planner, qs[-1], base, rot, grasp, joint.pivot, turns)
+            if len(arc[0]) < n_arc:  # cut short by reach: end it a few steps early, leaving room to let go
+                arc = tuple(x[: -c.door_backoff] for x in arc)  # type: ignore[assignment]
+            if best is None or len(arc[0]) > len(best[2][0]):
+                best = (tilt, (qs, approach), arc)
+            if len(arc[0]) == n_arc:
+                break
+        if best is not None and len(best[2][0]) == n_arc:
+            break
+    if best is None or len(best[2][0]) * c.arc_step_deg < min(c.door_min_deg, np.rad2deg(sweep)):
+        raise PolicyError(
+            f"no IK solution to grasp {target!r} at {np.round(grasp, 3).tolist()} and swing it about its hinge",
+            failure="no_ik_solution",
+        )
+    tilt, (qs, approach), (arc_q, arc_p, hands) = best
+    segs = hold(qs[:1], approach[:1], GRIPPER_HALF, c.settle_steps, "approach")
+    segs += hold(qs[1:9], approach[1:9], GRIPPER_HALF, c.approach_steps, "approach")
+    segs += hold(qs[9:10], approach[9:10], GRIPPER_HALF, 5, "approach")
+    segs += hold(qs[9:10], approach[9:10], GRIPPER_CLOSED, c.close_steps, "grasp")
+    segs += hold(arc_q, arc_p, GRIPPER_CLOSED, c.pull_steps, "pull")
+    segs += _let_go(planner, arc_q[-1], arc_p[-1], base, hands[-1], c)
+    handle["arc_deg"] = round(len(arc_q) * float(np.rad2deg(sweep)) / n_arc, 1)
+    return Plan(tuple(segs), grasp, "swing", tilt, handle)
+
+
+def _let_go(
+    planner: Planner, q: FloatArray, p: FloatArray, base: FloatArray, hand: FloatArray, c: Any
+) -> list[Segment]:
+    """Open the hand (orientation ``hand``) where the arc ended, draw it back along its
+    approach as far as the arm has room (up to 9 cm) and wait, so a door that falls open past
+    where it was carried (one hinged at its bottom) is free to."""
+    base_inv = invert_pose(base)
+    segs = hold([q], [p], GRIPPER_OPEN, c.close_steps, "release")
+    at = p
+    for d in (0.03, 0.06, 0.09):
+        x = p - hand[:, 2] * d
+        step = planner.chain(q, base_inv, [make_pose(hand, x)])
+        if step is None or not planner.has_room(step[0], base):
+            break
+        q, at = step[0], x
+        segs += hold([q], [at], GRIPPER_OPEN, c.approach_steps, "release")
+    return segs + hold([q], [at], GRIPPER_OPEN, c.settle_steps, "release")
+
+
+def _reachable_arc(
+    planner: Planner,
+    q: FloatArray,
+    base: FloatArray,
+    rot: FloatArray,
+    grasp: FloatArray,
+    pivot: FloatArray,
+    turns: Sequence[FloatArray],
+) -> tuple[list[FloatArray], list[FloatArray], list[FloatArray]]:
+    """Joint targets, TCP points and hand orientations along the arc, as far as IK reaches from ``q``. The hand
+    turns with the door where it can, else by a share of the door's turn (the fingers close
+    across a bar parallel to the hinge, so turning about it keeps the grip). A waypoint that
+    leaves the arm no room (:meth:`Planner.has_room`: the wrist near the table, a joint at its
+    limit) is out of reach too."""
+    base_inv = invert_pose(base)
+    qs, points, hands = [], [], []
+    axis_angles = [Rotation.from_matrix(t).as_rotvec() for t in turns]
+    for turn, rotvec in zip(turns, axis_angles, strict=True):
+        p = pivot + turn @ (grasp - pivot)
+        step = None
+        for share in HAND_TURN_SHARES:
+            hand = Rotation.from_rotvec(share * rotvec).as_matrix() @ rot
+            step = planner.chain(q, base_inv, [make_pose(hand, p)])
+            if step is not None and planner.has_room(step[0], base):
+                break
+            step = None
+        if step is None:
+            break
+        q = step[0]
+        qs.append(q)
+        points.append(p)
+        hands.append(hand)
+    return qs, points, hands

@@ -21,25 +21,27 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 from tasks.errors import TaskError
-from tasks.kits import DRAWER, LAPTOP
+from tasks.kits import DOOR, DRAWER, LAPTOP
 
 if TYPE_CHECKING:
     from tasks.base import ArticulatedTaskEnv
+    from tasks.open_door import OpenDoorEnv
     from tasks.open_drawer import OpenDrawerEnv
     from tasks.open_laptop import OpenLaptopEnv
     from tasks.sensing import Capture
 
-TASK_IDS: tuple[str, ...] = (DRAWER.task_id, LAPTOP.task_id)
-"""Ids of apeloop's own tasks (``OpenDrawer-v2``, ``OpenLaptop-v2``), from their categories."""
+TASK_IDS: tuple[str, ...] = (DRAWER.task_id, LAPTOP.task_id, DOOR.task_id)
+"""Ids of apeloop's own tasks (``OpenDrawer-v2``, ``OpenLaptop-v2``, ``OpenDoor-v1``), from their categories."""
 
 _LAZY = {
     "ArticulatedTaskEnv": "tasks.base",
     "Capture": "tasks.sensing",
+    "OpenDoorEnv": "tasks.open_door",
     "OpenDrawerEnv": "tasks.open_drawer",
     "OpenLaptopEnv": "tasks.open_laptop",
 }
 
-__all__ = ["TASK_IDS", "ArticulatedTaskEnv", "Capture", "OpenDrawerEnv", "OpenLaptopEnv", "TaskError"]
+__all__ = ["TASK_IDS", "ArticulatedTaskEnv", "Capture", "OpenDoorEnv", "OpenDrawerEnv", "OpenLaptopEnv", "TaskError"]
 
 
 def __getattr__(name: str) -> Any:

@@ -9,7 +9,8 @@
 
 from __future__ import annotations
 
+from tasks.open_door import OpenDoorEnv
 from tasks.open_drawer import OpenDrawerEnv
 from tasks.open_laptop import OpenLaptopEnv
 
-__all__ = ["OpenDrawerEnv", "OpenLaptopEnv"]
+__all__ = ["OpenDoorEnv", "OpenDrawerEnv", "OpenLaptopEnv"]

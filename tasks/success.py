@@ -57,3 +57,12 @@ def lid_rule(
     the extra value ``lid_angle``."""
     angle = float(np.asarray(states, dtype=np.float64)[index])
     return angle_success(angle, amount, unstable), {"lid_angle": angle}
+
+
+def door_rule(
+    states: ArrayLike, initial: ArrayLike, index: int, amount: float, unstable: bool, options: Mapping[str, float]
+) -> tuple[bool, dict[str, float]]:
+    """The door kit's rule: :func:`angle_success` on the door's angle from closed, which is the
+    extra value ``door_angle``."""
+    angle = float(np.asarray(states, dtype=np.float64)[index])
+    return angle_success(angle, amount, unstable), {"door_angle": angle}

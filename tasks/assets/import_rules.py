@@ -49,6 +49,8 @@ class ImportRules:
             or None (the order found).
         checks: Warnings on the named asset (a laptop not upright...), or None.
         no_target: Said after "this object has none" when an object has no target part.
+        pick: For a category of one movable part, which of several labelled targets is the
+            part (the others are kept closed), or None (several are refused).
     """
 
     model_cats: tuple[str, ...]
@@ -62,6 +64,7 @@ class ImportRules:
     order: Callable[[UrdfAsset], list[str]] | None = None
     checks: Callable[[UrdfAsset], list[str]] | None = None
     no_target: str = ""
+    pick: Callable[[UrdfTree, Path, list[Joint]], Joint] | None = None
 
 
 # ---------------------------------------------------------------------------------- drawers
@@ -160,3 +163,33 @@ LAPTOP_RULES = ImportRules(
     checks=laptop_posture,
 )
 """Laptops: the one hinge whose part is labelled a screen."""
+
+
+# ---------------------------------------------------------------------------------- doors
+def largest_door(tree: UrdfTree, d: Path, doors: list[Joint]) -> Joint:
+    """Of several doors (a refrigerator's, an oven's upper and lower), the one with the largest
+    face: the one a user means by "the door"; the others are kept closed."""
+
+    def face(joint: Joint) -> float:
+        p = g.in_root(tree, joint.child, g.part_points(tree, d, joint.child))
+        size = np.sort(p.max(axis=0) - p.min(axis=0))
+        return float(size[1] * size[2])
+
+    return max(doors, key=face)
+
+
+DOOR_RULES = ImportRules(
+    model_cats=("Microwave", "Oven", "Dishwasher", "Safe", "Refrigerator"),
+    target_labels=("door",),  # hinge door, rotation_door
+    target_joints=("revolute", "continuous"),
+    # Countertop microwaves, ovens and dishwashers and small safes stand 0.28-0.48 m tall (the
+    # procedural ones' range); PartNet-Mobility's are about unit size.
+    size=("height", 2, (0.28, 0.48)),
+    # The procedural doors' values: a door hinged beside it swings freely, one hinged at its
+    # bottom stays shut and falls open past about 30 degrees.
+    dynamics={"friction": 0.06, "damping": 0.5},
+    front=g.door_front,
+    reach=0.30,
+    pick=largest_door,
+)
+"""Doors: the hinged part labelled a door (the largest, where there are several)."""

@@ -158,6 +158,8 @@ def _targets(cat: str, tree: UrdfTree, semantics: dict[str, tuple[str, str]], wh
     ]
     targets = [j for j in labelled if j.type in rules.target_joints]
     single = len(spec.children) == 1
+    if targets and single and len(targets) > 1 and rules.pick is not None:
+        return [rules.pick(tree, where.parent, targets)]
     if targets and (not single or len(targets) == 1):
         return targets
     found = ", ".join(f"{j.child} ({' '.join(semantics.get(j.child, ('?', '?')))}, {j.type})" for j in movable)

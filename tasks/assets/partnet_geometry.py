@@ -139,6 +139,20 @@ def slide_front(tree: UrdfTree, targets: list[Joint], reversed_: set[str], body:
     return _unit_front(tree, x)
 
 
+def door_front(tree: UrdfTree, targets: list[Joint], reversed_: set[str], body: FloatArray) -> FloatArray:
+    """Canonical x in the URDF root frame of an appliance: the door's outward normal, the
+    horizontal axis along which the closed door is thinnest, pointing from the body's centre
+    towards the door (the dataset's models are axis-aligned)."""
+    door = in_root(tree, targets[0].child, part_points(tree, Path(tree.path).parent, targets[0].child))
+    size = door.max(axis=0) - door.min(axis=0)
+    horizontal = [i for i in range(3) if abs(UP[i]) < 0.5]
+    k = min(horizontal, key=lambda i: size[i])
+    x = np.zeros(3)
+    centre = (body.min(axis=0) + body.max(axis=0)) / 2
+    x[k] = 1.0 if door[:, k].mean() >= centre[k] else -1.0
+    return _unit_front(tree, x)
+
+
 def _unit_front(tree: UrdfTree, x: FloatArray) -> FloatArray:
     if np.linalg.norm(x) < 1e-6:
         raise UrdfError(f"{tree.path}: cannot tell the object's front from its geometry")

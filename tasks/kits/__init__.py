@@ -11,7 +11,8 @@ Importing this package is cheap (the contract and the standard library): an esti
 process reads a kit without importing the simulator.
 """
 
+from tasks.kits.door import DOOR
 from tasks.kits.drawer import DRAWER
 from tasks.kits.laptop import LAPTOP
 
-__all__ = ["DRAWER", "LAPTOP"]
+__all__ = ["DOOR", "DRAWER", "LAPTOP"]

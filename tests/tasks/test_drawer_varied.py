@@ -80,5 +80,5 @@ def test_a_family_instance_is_a_pure_function_and_a_bad_index_or_category_is_nam
     n = split_size("drawer", "test")
     with pytest.raises(SplitError, match=rf"^instance index {n} outside split 'test' \(0\.\.{n - 1}\)$"):
         instance_seed("drawer", "test", n)
-    with pytest.raises(SplitError, match=r"^unknown category 'door'; choose one of \['drawer', 'laptop'\]$"):
-        instance_seed("door", "test", 0)
+    with pytest.raises(SplitError, match=r"^unknown category 'fridge'; choose one of \['door', 'drawer', 'laptop'\]$"):
+        instance_seed("fridge", "test", 0)
