@@ -10,6 +10,7 @@ imports the task's module when it runs).
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -96,11 +97,20 @@ def _cmd_import(args: argparse.Namespace) -> int:
             raise TaskError("--out names one mapping file; a collection's objects each keep theirs")
         todo = [d for d in objects if args.force or not (d / MAPPING_FILE).exists()]
         print(f"{args.dir}: {len(objects)} objects, {len(objects) - len(todo)} already mapped (--force redoes them)")
-        for d in todo:
-            path, _, warnings = import_asset(d, args.category, None, args.force)
+        refused = []
+        for d in todo:  # every object, so one run names every object it refuses
+            try:
+                path, _, warnings = import_asset(d, args.category, None, args.force)
+            except TaskError as exc:
+                refused.append(f"{d.name}: {' '.join(str(exc).split())}")
+                continue
             print(f"wrote {path}")
             for w in warnings:
                 print(f"warning: {d.name}: {w}")
+        if refused:
+            print(f"refused {len(refused)} of {len(objects)} objects (no mapping written):", *refused, sep="\n  ")
+            print(f"move them out of {args.dir} to evaluate the others as a collection", file=sys.stderr)
+            return 2
         return _cmd_check(args)
     path, _, warnings = import_asset(args.dir, args.category, args.out, args.force)
     print(f"wrote {path}")

@@ -178,6 +178,34 @@ def largest_door(tree: UrdfTree, d: Path, doors: list[Joint]) -> Joint:
     return max(doors, key=face)
 
 
+NO_DOOR_HANDLE = (
+    "the grasp-and-swing policy opens a door by its handle, and a flush door (or a dial, which the dataset "
+    "does not name a handle) gives it nothing to pull"
+)
+
+
+def door_with_handle(
+    tree: UrdfTree,
+    d: Path,
+    targets: list[Joint],
+    closed: list[Joint],
+    reversed_: set[str],
+    front: FloatArray,
+    ids: Any,
+    semantics: dict[str, Any],
+    warnings: list[str],
+) -> tuple[list[Joint], list[Joint]]:
+    """The door, refused when it has no handle (no mesh the dataset names ``handle``): even
+    perfect poses could not open it."""
+    bare = [j.child for j in targets if not handle_groups(tree, j.child, ids, semantics)]
+    if bare:
+        raise UrdfError(
+            f"{tree.path}: the door ({', '.join(bare)}) has no handle (mobility_v2.json, result.json and the "
+            f"visuals name none); {NO_DOOR_HANDLE}, so even perfect poses cannot open this object"
+        )
+    return targets, closed
+
+
 DOOR_RULES = ImportRules(
     model_cats=("Microwave", "Oven", "Dishwasher", "Safe", "Refrigerator"),
     target_labels=("door",),  # hinge door, rotation_door
@@ -190,6 +218,7 @@ DOOR_RULES = ImportRules(
     dynamics={"friction": 0.06, "damping": 0.5},
     front=g.door_front,
     reach=0.30,
+    select=door_with_handle,
     pick=largest_door,
 )
-"""Doors: the hinged part labelled a door (the largest, where there are several)."""
+"""Doors: the hinged part labelled a door (the largest, where there are several), with a handle."""

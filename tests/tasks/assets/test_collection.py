@@ -20,7 +20,7 @@ from tasks.errors import TaskError
 from tasks.kits import LAPTOP
 from tasks.open_laptop import OpenLaptopEnv
 from tasks.placement import OBJECT_STREAM, episode_instance, episode_object, seeded_rng
-from tests.tasks.assets.partnet_fixture import write_laptop
+from tests.tasks.assets.partnet_fixture import write_cabinet, write_laptop
 from tests.tasks.user_asset import write_asset
 
 pytestmark = pytest.mark.unit
@@ -197,3 +197,22 @@ def test_asset_import_of_a_collection_imports_each_object_without_a_mapping(
     assert "2 objects, 2 already mapped" in capsys.readouterr().out
     with pytest.raises(TaskError, match=r"a collection.s objects each keep theirs"):
         _run(["asset", "import", str(root), "--out", str(tmp_path / "m.json")])
+
+
+def test_asset_import_of_a_collection_names_every_object_it_refuses_and_maps_the_others(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    root = tmp_path / "raw"
+    write_laptop(root / "a_laptop")
+    write_cabinet(root / "b_flush", drawers={"link_1": (0.0, 0.2, 11)}, bare=("link_1",))
+    write_cabinet(root / "c_flush", drawers={"link_1": (0.0, 0.2, 11)}, bare=("link_1",))
+    assert _run(["asset", "import", str(root)]) == 2
+    out = capsys.readouterr().out
+    assert (
+        "refused 2 of 3 objects" in out
+        and "b_flush: " in out
+        and "c_flush: " in out
+        and "no drawer has a handle" in out
+    )
+    assert (root / "a_laptop" / "apeloop.json").exists()
+    assert not (root / "b_flush" / "apeloop.json").exists() and not (root / "c_flush" / "apeloop.json").exists()
