@@ -16,6 +16,7 @@ DOOR = CategorySpec(
     success="tasks.success:door_rule",
     generators={"": (3, "tasks.assets.door:generate")},
     importer="tasks.assets.import_rules:DOOR_RULES",
+    mean_pose="tasks.kits:mean_pose_stats/door.json",
 )
 """A microwave, oven, dishwasher, safe or refrigerator body and its one hinged door, hinged
 beside it (a vertical axis) or at its bottom (a horizontal one); 0 rad = closed. Other movable
