@@ -56,6 +56,7 @@ class HandleSearch:
     min_points: int = 8
     max_upright: float = 2.0
     grasp_band: float = 0.02
+    max_across: float | None = None  # with a hinge: the widest a handle is across it (a bar runs along it)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -113,17 +114,27 @@ def _panel(points: FloatArray, s: HandleSearch) -> tuple[FloatArray, FloatArray]
 
 
 def find_handle(
-    points_world: FloatArray, part_pose: FloatArray, extents: FloatArray, search: HandleSearch | None = None
+    points_world: FloatArray,
+    part_pose: FloatArray,
+    extents: FloatArray,
+    search: HandleSearch | None = None,
+    hinge: tuple[FloatArray, FloatArray] | None = None,
 ) -> HandleSighting | None:
     """The handle on the front face of the part at ``part_pose`` (world frame, box half-sizes
-    ``extents``) among ``points_world`` (M, 3); None when none is seen (module docstring)."""
+    ``extents``) among ``points_world`` (M, 3); None when none is seen (module docstring).
+    With a ``hinge`` (a point on it and its axis, world frame: a door's), the handle is the
+    cluster farthest from the hinge, and no wider across it than ``search.max_across``: a
+    door's handle is at its free edge, and what stands proud nearer the hinge (a window's
+    frame) is not one."""
     s = search or HandleSearch()
     if len(points_world) == 0:
         return None
-    q = transform_points(invert_pose(part_pose), points_world)
+    inv = invert_pose(part_pose)
+    q = transform_points(inv, points_world)
     e = np.asarray(extents, dtype=np.float64)
+    line = None if hinge is None else (transform_points(inv, np.asarray(hinge[0])[None])[0], inv[:3, :3] @ hinge[1])
     for behind in (s.depth_behind, s.depth_behind_retry):
-        seen = _sighting(q, e, s, behind)
+        seen = _sighting(q, e, s, behind, line)
         if seen is not None:
             local, n, panel, size = seen
             return HandleSighting(transform_points(part_pose, local[None])[0], n, panel, size)
@@ -131,10 +142,11 @@ def find_handle(
 
 
 def _sighting(
-    q: FloatArray, e: FloatArray, s: HandleSearch, behind: float
+    q: FloatArray, e: FloatArray, s: HandleSearch, behind: float, hinge: tuple[FloatArray, FloatArray] | None = None
 ) -> tuple[FloatArray, int, float, FloatArray] | None:
     """(grasp point, handle points, panel x, handle size) in the part's frame, from the points
-    ``q`` of that frame within a window reaching ``behind`` behind the face; None if none."""
+    ``q`` of that frame within a window reaching ``behind`` behind the face; None if none.
+    ``hinge``: (point, axis) in the part's frame, for a door (:func:`find_handle`)."""
     window = q[
         (np.abs(q[:, 1]) <= e[1] + s.margin)
         & (np.abs(q[:, 2]) <= e[2] + s.margin)
@@ -155,9 +167,14 @@ def _sighting(
     groups = [g for g in groups if np.all(np.abs(np.median(proud[g, 1:], axis=0)) <= e[1:])]
     # a bar standing upright is a door's handle (a drawer's runs across it, or is a knob)
     groups = [g for g in groups if np.ptp(proud[g, 2]) <= s.max_upright * max(np.ptp(proud[g, 1]), s.cell)]
+    if hinge is not None:
+        groups = _door_handles(proud, groups, hinge, s)
     if not groups:
         return None
-    best = min(groups, key=lambda g: float(np.linalg.norm(np.median(proud[g, 1:], axis=0))))
+    if hinge is not None:
+        best = groups[0]
+    else:
+        best = min(groups, key=lambda g: float(np.linalg.norm(np.median(proud[g, 1:], axis=0))))
     h = proud[best]
     y_lo, y_hi = np.percentile(h[:, 1], [5, 95])
     z_lo, z_hi = np.percentile(h[:, 2], [5, 95])
@@ -167,3 +184,22 @@ def _sighting(
     near = near if len(near) >= 3 else h
     local = np.array([np.percentile(near[:, 0], 95), y_mid, np.median(near[:, 2])])
     return local, len(h), panel, np.array([y_hi - y_lo, z_hi - z_lo])
+
+
+def _door_handles(
+    proud: FloatArray, groups: list[np.ndarray], hinge: tuple[FloatArray, FloatArray], s: HandleSearch
+) -> list[np.ndarray]:
+    """The clusters no wider across the hinge than ``s.max_across``, farthest from it first."""
+    point, axis = hinge
+    axis = axis / np.linalg.norm(axis)
+    across = np.cross(axis, [1.0, 0.0, 0.0])  # in the face, square to the hinge
+    if np.linalg.norm(across) < 1e-6:
+        return groups
+    across /= np.linalg.norm(across)
+
+    def off_hinge(g: np.ndarray) -> float:
+        r = np.median(proud[g], axis=0) - point
+        return float(np.linalg.norm(r - axis * (r @ axis)))
+
+    narrow = [g for g in groups if s.max_across is None or np.ptp(proud[g] @ across) <= s.max_across]
+    return sorted(narrow, key=off_hinge, reverse=True)

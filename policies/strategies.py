@@ -191,7 +191,7 @@ def push_lid(planner: Planner, est: ArticulationEstimate, target: str, q0: Float
 
 HAND_TURN_SHARES = (1.0, 0.7, 0.4)
 """How much of the door's turn the hand follows along the arc, the first that IK reaches."""
-DOOR_HANDLES = HandleSearch(max_upright=1e9)
+DOOR_HANDLES = HandleSearch(max_upright=1e9, max_across=0.06)
 """A door's handle may stand upright (beside a vertical hinge) or run across (under a bottom one)."""
 
 
@@ -202,7 +202,8 @@ def _door_grasp(planner: Planner, est: ArticulationEstimate, target: str) -> tup
     part, joint = est.part(target), est.joint_of(target)
     n = part.pose[:3, 0]
     obs = planner.observation if c.look_for_handle else None
-    seen = None if obs is None else find_handle(obs.world_points(), part.pose, part.extents, DOOR_HANDLES)
+    hinge = (joint.pivot, joint.axis)
+    seen = None if obs is None else find_handle(obs.world_points(), part.pose, part.extents, DOOR_HANDLES, hinge)
     handle: dict[str, Any] = {"seen": seen is not None, "points": 0 if seen is None else seen.points}
     if seen is not None:
         return seen.grasp - n * c.handle_depth, handle

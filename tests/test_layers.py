@@ -191,7 +191,7 @@ def test_no_function_of_the_harness_tasks_or_policies_is_over_80_lines() -> None
 def test_the_harness_names_no_category_outside_its_docstrings() -> None:
     """Categories are plug-ins: no name, attribute or string of the harness's code (docstrings
     aside) names a built-in category or task, so a plugin category is served like apeloop's own."""
-    words = ("drawer", "laptop")
+    words = ("drawer", "laptop", "door")
     found = []
     for name, path in _sources().items():
         if not name.startswith("harness"):

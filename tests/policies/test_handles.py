@@ -306,3 +306,30 @@ def test_a_long_bar_off_centre_seen_a_few_degrees_off_is_grasped_at_its_front_wh
     local = _local(seen.grasp)
     assert local[0] == pytest.approx(PANEL_X + 0.02, abs=0.004)
     assert local[1] == pytest.approx(0.3, abs=0.01)
+
+
+def test_on_a_door_the_handle_is_the_narrow_cluster_farthest_from_the_hinge() -> None:
+    """A door's front (its frame as a drawer's): a wide window frame standing proud near the
+    middle and an upright bar by the free edge (+y), the hinge along the -y edge. Without the
+    hinge the finder takes the frame nearest the face's centre; with it, the bar."""
+    panel = _grid((-E[1], E[1]), (-E[2], E[2]), PANEL_X)
+    frame = np.concatenate(
+        [
+            _grid((-0.12, 0.08), (-0.06, -0.05), PANEL_X + 0.02, 0.003),
+            _grid((-0.12, 0.08), (0.05, 0.06), PANEL_X + 0.02, 0.003),
+            _grid((-0.12, -0.11), (-0.06, 0.06), PANEL_X + 0.02, 0.003),
+            _grid((0.07, 0.08), (-0.06, 0.06), PANEL_X + 0.02, 0.003),
+        ]
+    )
+    bar = _grid((0.205, 0.219), (-0.07, 0.07), PANEL_X + 0.035, 0.003)
+    points = _world(np.concatenate([panel, frame, bar]))
+    upright = HandleSearch(max_upright=1e9, max_across=0.06)
+    hinge = (_world(np.array([[PANEL_X, -E[1], 0.0]]))[0], POSE[:3, :3] @ np.array([0.0, 0.0, 1.0]))
+    near_centre = find_handle(points, POSE, E, upright)
+    assert near_centre is not None and abs(transform_points(np.linalg.inv(POSE), near_centre.grasp[None])[0, 1]) < 0.13
+    seen = find_handle(points, POSE, E, upright, hinge)
+    assert seen is not None
+    np.testing.assert_allclose(transform_points(np.linalg.inv(POSE), seen.grasp[None])[0, 1:], [0.212, 0.0], atol=0.01)
+    # a wide cluster is no handle even at the free edge
+    wide = _grid((0.1, 0.24), (-0.07, 0.07), PANEL_X + 0.035, 0.003)
+    assert find_handle(_world(np.concatenate([panel, wide])), POSE, E, upright, hinge) is None
