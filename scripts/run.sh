@@ -4,7 +4,8 @@
 # mean-pose (the floor: the category's mean pose at the observed centroid), the A-NCSH baseline
 # (baselines/ancsh) and DICArt's continuous-diffusion twin (baselines/genpose), each with its shipped
 # checkpoints, on both tasks (held-out test instances, the same seeds), then the report with the
-# paired comparison and the learned estimators' errors beside the paper's rows of their methods.
+# paired comparison and the learned estimators' errors beside the paper's rows of their methods,
+# and the generated results page (runs/report/results.md: dated, with the code's revision).
 # Rerunning resumes: episodes already recorded are kept, none are repeated.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -19,4 +20,5 @@ for task in OpenDrawer-v2 OpenLaptop-v2; do
   done
 done
 .venv/bin/apeloop report "${dirs[@]}" --out runs/report
+.venv/bin/apeloop results "${dirs[@]}" --out runs/report/results.md --title "apeloop's main job (scripts/run.sh)"
 .venv/bin/apeloop accuracy runs/*-v2-dicart runs/*-v2-ancsh runs/*-v2-genpose | tee runs/report/accuracy.md
