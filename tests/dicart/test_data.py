@@ -62,7 +62,7 @@ def test_generation_writes_the_reference_samples(category: str, tmp_path: Path) 
 
 
 def test_bad_arguments_and_empty_datasets_are_clear_errors(tmp_path: Path) -> None:
-    with pytest.raises(DataError, match="unknown category 'chair'; choose one of \\['drawer', 'laptop'"):
+    with pytest.raises(DataError, match="unknown category 'chair'; choose one of \\['door', 'drawer', 'laptop'"):
         GenConfig("chair", "val", 3)
     with pytest.raises(DataError, match="unknown split 'dev'; choose one of"):
         GenConfig("drawer", "dev", 3)

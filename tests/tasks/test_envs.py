@@ -15,7 +15,8 @@ from mani_skill.utils.registration import REGISTERED_ENVS
 
 import tasks
 from harness.contract import TASKS
-from tasks.kits import DRAWER, LAPTOP
+from tasks.kits import DOOR, DRAWER, LAPTOP
+from tasks.open_door import OpenDoorEnv
 from tasks.open_drawer import OpenDrawerEnv
 from tasks.open_laptop import OpenLaptopEnv
 
@@ -23,8 +24,12 @@ pytestmark = pytest.mark.sim
 
 
 def test_tasks_are_registered_under_their_categories_ids() -> None:
-    assert tasks.TASK_IDS == (DRAWER.task_id, LAPTOP.task_id) == ("OpenDrawer-v2", "OpenLaptop-v2")
-    for cls, category in ((OpenDrawerEnv, DRAWER), (OpenLaptopEnv, LAPTOP)):
+    assert (
+        tasks.TASK_IDS
+        == (DRAWER.task_id, LAPTOP.task_id, DOOR.task_id)
+        == ("OpenDrawer-v2", "OpenLaptop-v2", "OpenDoor-v1")
+    )
+    for cls, category in ((OpenDrawerEnv, DRAWER), (OpenLaptopEnv, LAPTOP), (OpenDoorEnv, DOOR)):
         assert cls.category is category
         assert TASKS.get(category.task_id) is cls
         assert REGISTERED_ENVS[category.task_id].cls is cls
@@ -36,7 +41,7 @@ def test_tasks_are_registered_under_their_categories_ids() -> None:
 def test_only_the_task_modules_register(module: str, registered: bool) -> None:
     code = f"import gymnasium, {module}; print([t in gymnasium.registry for t in {list(tasks.TASK_IDS)}])"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert out.strip() == str([registered, registered])
+    assert out.strip() == str([registered] * len(tasks.TASK_IDS))
 
 
 def test_drawer_success_needs_the_target_only() -> None:

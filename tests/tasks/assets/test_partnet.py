@@ -196,12 +196,13 @@ def test_cabinets_of_one_to_four_drawers_run_and_five_are_refused_saying_why(tmp
 
 
 def test_unknown_categories_are_refused_naming_the_accepted_ones(tmp_path: Path) -> None:
-    with pytest.raises(TaskError, match=r"unknown category 'fridge'; accepted: drawer, laptop"):
+    with pytest.raises(TaskError, match=r"unknown category 'fridge'; accepted: door, drawer, laptop"):
         read_category(tmp_path, "fridge")
     d = write_laptop(tmp_path / "chair")
     (d / "meta.json").write_text(json.dumps({"model_cat": "Chair"}))
     with pytest.raises(
-        UrdfError, match=r"meta.json: model_cat 'Chair' .*Laptop \(laptop\), StorageFurniture \(drawer\)"
+        UrdfError,
+        match=r"meta.json: model_cat 'Chair' .*Dishwasher \(door\), Laptop \(laptop\).*StorageFurniture \(drawer\)",
     ):
         infer_mapping(d)
     assert infer_mapping(d, category="laptop")[0]["category"] == "laptop"
