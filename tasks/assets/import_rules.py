@@ -73,18 +73,22 @@ DRAWER_REACH = 0.60
 planned every drawer up to 0.66 m in the task's placements but one set 0.3 m deep, none above
 0.69 m. A cabinet's scale range is cut so its top drawer stays at or below this."""
 NO_HANDLE = "the grasp-and-pull policy opens a drawer by its handle, and a flush front gives it nothing to hold"
+DRAWER_REFUSAL = (
+    "no drawer has a handle ({parts}: mobility_v2.json, result.json and the visuals name none); " + NO_HANDLE
+)
 
 
 def _handleless(
-    tree: UrdfTree, targets: list[Joint], ids: dict[int, set[str]], semantics: dict[str, tuple[str, str]]
+    tree: UrdfTree, targets: list[Joint], ids: Any, semantics: dict[str, Any], refusal: str = ""
 ) -> list[Joint]:
-    """The target drawers with no handle (no mesh the dataset names ``handle``); refused when
-    every drawer is one: even perfect poses could not open the object."""
+    """The targets with no handle (no mesh the dataset names ``handle``); refused when every
+    target is one, as ``refusal`` says (``{parts}``: their links): even perfect poses could not
+    open the object."""
     bare = [j for j in targets if not handle_groups(tree, j.child, ids, semantics)]
     if bare and len(bare) == len(targets):
+        parts = ", ".join(j.child for j in bare)
         raise UrdfError(
-            f"{tree.path}: no drawer has a handle ({', '.join(j.child for j in bare)}: mobility_v2.json, result.json "
-            f"and the visuals name none); {NO_HANDLE}, so even perfect poses cannot open this object"
+            f"{tree.path}: {(refusal or DRAWER_REFUSAL).format(parts=parts)}, so even perfect poses cannot open this object"
         )
     return bare
 
@@ -182,6 +186,9 @@ NO_DOOR_HANDLE = (
     "the grasp-and-swing policy opens a door by its handle, and a flush door (or a dial, which the dataset "
     "does not name a handle) gives it nothing to pull"
 )
+DOOR_REFUSAL = (
+    "the door ({parts}) has no handle (mobility_v2.json, result.json and the visuals name none); " + NO_DOOR_HANDLE
+)
 
 
 def door_with_handle(
@@ -197,12 +204,7 @@ def door_with_handle(
 ) -> tuple[list[Joint], list[Joint]]:
     """The door, refused when it has no handle (no mesh the dataset names ``handle``): even
     perfect poses could not open it."""
-    bare = [j.child for j in targets if not handle_groups(tree, j.child, ids, semantics)]
-    if bare:
-        raise UrdfError(
-            f"{tree.path}: the door ({', '.join(bare)}) has no handle (mobility_v2.json, result.json and the "
-            f"visuals name none); {NO_DOOR_HANDLE}, so even perfect poses cannot open this object"
-        )
+    _handleless(tree, targets, ids, semantics, DOOR_REFUSAL)  # one door: refused if it has none
     return targets, closed
 
 
